@@ -5,6 +5,7 @@ it covers; what it does not cover is refused with the construct named, and `argu
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 import subprocess
@@ -429,44 +430,128 @@ def test_a_spec_compiled_before_replays_without_importing_the_compiler(tmp_path,
     assert "services.lola.native.cgen" in run()  # not trusted: compiled again
 
 
-def test_the_float_printer_writes_what_repr_and_orjson_write():
-    """The unit's own shortest-digits printer (exact integer arithmetic for 1e-4 <= |x| <
-    1e16, CPython's routine elsewhere) against repr and orjson: random bit patterns, every
-    decade of the range, short decimals, sums of them, integers, powers of two and their
-    neighbours, the range's edges."""
+@functools.cache
+def _printer():
+    """The compiled unit of the first shape, with the shortest-digits printer's entry typed."""
     import ctypes
-    import struct
-
-    import numpy as np
-    import orjson
 
     from services.lola.native.build import load
 
     lib, _so = load(native_source(spec_of(SHAPES[0]))[0])
+    lib.argus_shortest.restype = ctypes.c_int
+    lib.argus_shortest.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_int]
+    return lib
+
+
+def _printer_misses(lib, xs) -> tuple[list, int]:
+    """(x, style, printed, wanted) wherever the printer differs from repr (style 0) or orjson
+    (style 1), and how many finite xs it left to CPython (argus_shortest 0)."""
+    import ctypes
+    import struct
+
+    import orjson
+
+    buf = ctypes.create_string_buffer(64)
+    bad, left = [], 0
+    for x in xs:
+        if x != x or x in (float("inf"), float("-inf")):
+            continue
+        for style, want in ((0, repr(x)), (1, orjson.dumps(x).decode())):
+            k = lib.argus_shortest(x, buf, style)
+            if k == 0:
+                left += 1
+            elif buf.raw[:k].decode() != want:
+                bad.append((struct.pack("<d", x).hex(), style, buf.raw[:k], want))
+            k = lib.argus_repr(x, buf, style)  # as the writer calls it (CPython where left)
+            if buf.raw[:k].decode() != want:
+                bad.append((struct.pack("<d", x).hex(), style, buf.raw[:k], want, "writer"))
+    return bad, left
+
+
+def test_the_float_printer_writes_what_repr_and_orjson_write():
+    """The unit's own shortest-digits printer against repr and orjson over the whole range of
+    doubles, with no value left to CPython: random bit patterns, subnormals, every decade from
+    1e-324 to 1e308, powers of ten and of two and their neighbours (the old 1e-11 and 1e16
+    edges among them), short decimals and sums of them, integers beyond 2^53 (the exact
+    quotient path), values halfway between two shortest candidates (the even one wins)."""
+    import numpy as np
+
+    lib = _printer()
     rng = np.random.default_rng(18)
-    n = 40_000
+    n = 25_000
+    halfway = [(2 * int(m) + 1) / 4 for m in rng.integers(2 ** 49, 2 ** 51, 2000)] + \
+        [(2 * int(m) + 1) / 2 for m in rng.integers(2 ** 50, 2 ** 52, 2000)]
     xs = np.concatenate([
-        rng.integers(0, 2 ** 63, n, dtype=np.uint64).view(np.float64),
+        rng.integers(0, 2 ** 64, n, dtype=np.uint64).view(np.float64),
+        rng.integers(1, 2 ** 52, n // 5, dtype=np.uint64).view(np.float64),  # subnormals
+        10.0 ** rng.uniform(-324, 308.2, n) * rng.choice([-1.0, 1.0], n),
         10.0 ** rng.uniform(-5, 17, n) * rng.choice([-1.0, 1.0], n),
         np.round(rng.uniform(-200, 200, n), 5),
         np.round(rng.uniform(-200, 200, n), 4) * 9.81 + np.round(rng.uniform(0, 1, n), 3),
         rng.integers(-10 ** 15, 10 ** 15, n).astype(np.float64),
-        [s * 2.0 ** k * (1 + j * 2.0 ** -52) for k in range(-20, 56) for s in (1, -1)
-         for j in (0, 1, -1)],
-        [np.nextafter(10.0 ** k, d) for k in range(-5, 18) for d in (0.0, np.inf)],
-        [0.0, -0.0, 1e-4, 1e16, 0.1, 0.2, 0.3, 1 / 3, 9007199254740993.0, 5e-324,
-         1.7976931348623157e308, 2.2250738585072014e-308],
-    ])
-    buf = ctypes.create_string_buffer(64)
-    bad = []
-    for x in xs.tolist():
-        if x != x or x in (float("inf"), float("-inf")):
-            continue
-        for style, want in ((0, repr(x)), (1, orjson.dumps(x).decode())):
-            k = lib.argus_repr(x, buf, style)
-            if buf.raw[:k].decode() != want:
-                bad.append((struct.pack("<d", x).hex(), style, buf.raw[:k], want))
+        rng.integers(-2 ** 63, 2 ** 63 - 1, n // 5).astype(np.float64),
+        [float(int(m) * 5 ** k) for k in range(1, 24) for m in rng.integers(1, 2 ** 20, 40)],
+        [s * 2.0 ** k * (1 + j * 2.0 ** -52) for k in range(-1074, 1024) for s in (1, -1)
+         for j in (0, 1, -1) if not (k == -1074 and j == -1)],
+        [np.nextafter(10.0 ** k, d) for k in range(-323, 309) for d in (0.0, np.inf)],
+        [10.0 ** k for k in range(-323, 309)], halfway,
+        [0.0, -0.0, 1e-4, 1e16, 1e-11, 1e-12, 0.1, 0.2, 0.3, 1 / 3, 9007199254740993.0,
+         5e-324, 1.7976931348623157e308, 2.2250738585072014e-308, 2.225073858507201e-308],
+    ]).tolist()
+    bad, left = _printer_misses(lib, xs)
     assert not bad, bad[:5]
+    assert left == 0
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=st.floats(allow_nan=False, allow_infinity=False)
+       | st.integers(0, 2 ** 64 - 1).map(lambda b: __import__("struct").unpack(
+           "<d", b.to_bytes(8, "little"))[0]))
+def test_the_float_printer_matches_repr_on_any_double(x):
+    """hypothesis' doubles (its edges: subnormals, extremes, signed zeros) and raw bit
+    patterns: the printer's text is repr's and orjson's, never left to CPython."""
+    bad, left = _printer_misses(_printer(), [x])
+    assert not bad and left == 0, (bad, left)
+
+
+def test_the_printers_constants_are_exact():
+    """fast_repr's magic constants and power table, checked against exact arithmetic: the
+    decimal exponent k of every double's binary exponent q (and of 3/4 2^q, the gap below a
+    power of two), and each 10^e to 126 bits (exact where it is an integer, else rounded up by
+    less than one)."""
+    from fractions import Fraction
+
+    from services.lola.native.cgen import (
+        G10_EMAX,
+        G10_EMIN,
+        LOG10_2,
+        LOG10_3Q,
+        pow10_entry,
+    )
+
+    def floor_log10(f: Fraction) -> int:
+        k = len(str(f.numerator)) - len(str(f.denominator))
+        while Fraction(10) ** k > f:
+            k -= 1
+        while Fraction(10) ** (k + 1) <= f:
+            k += 1
+        return k
+
+    mul, shift = LOG10_2
+    ks = set()
+    for q in range(-1074, 972):
+        k = (q * mul) >> shift
+        assert k == floor_log10(Fraction(2) ** q), q
+        k3 = (q * mul - LOG10_3Q) >> shift
+        assert k3 == floor_log10(Fraction(3, 4) * Fraction(2) ** q), q
+        ks |= {k, k3}
+    assert {-k for k in ks} <= set(range(G10_EMIN, G10_EMAX + 1))
+    for e in range(G10_EMIN, G10_EMAX + 1):
+        g, lg, exact = pow10_entry(e)
+        assert Fraction(2) ** lg <= Fraction(10) ** e < Fraction(2) ** (lg + 1)
+        true = Fraction(10) ** e * Fraction(2) ** (125 - lg)
+        assert (g == true) if exact else (g - 1 < true < g), e
+        assert 2 ** 125 <= g < 2 ** 126
 
 
 def test_the_fixed_point_printer_writes_what_format_writes():

@@ -8,8 +8,9 @@ problem) whenever it cannot give exactly the Python path's output; `argus replay
 then says so on stderr and runs the Python path. What the tier covers: `cgen.py`; how it is
 built and cached: `build.py`. Why C through the system compiler and ctypes: it needs no new
 dependency (cffi, maturin and numba were not measured here), the compiler is already what
-the Python build uses, and the generated unit calls CPython's own `PyOS_double_to_string`,
-so floats come out exactly as Python prints them.
+the Python build uses, and the generated unit can fall back on CPython's own
+`PyOS_double_to_string` where its own shortest-digits printer cannot tell (a case the tests
+never met), so floats come out exactly as Python prints them.
 
 `replay_cached` is the start-up shortcut: a spec text whose replay was compiled before (by
 this compiler, keyed by `build.fast_key`) runs without importing the spec compiler at all;

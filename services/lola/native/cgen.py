@@ -2,7 +2,8 @@
 
 The native replay tier covers a subset of the language, chosen so that every value the Python
 path computes is computed by the same IEEE operations in the same order (so its output is
-byte-identical, floats printed by CPython's own shortest round-trip routine):
+byte-identical, floats printed shortest round-trip as repr and orjson print them: its own
+printer, `fast_repr` in TEMPLATE, with CPython's routine behind it for what it cannot tell):
 
 - an event clock or one periodic clock (`@ N Hz [phase P]`: ticks as Monitor._periodic emits
   them; not per-stream clocks), no future offsets; held inputs (no `event`), read from flat
@@ -51,6 +52,46 @@ from ..hir import (
 from ..plan import Plan, PStream
 
 CTYPE = {"Double": "double", "Int": "int64_t", "Bool": "int"}
+
+# the float printer's constants (TEMPLATE's fast_repr): floor(log10(2^q)) = (q * M) >> S and
+# floor(log10(3/4 2^q)) = (q * M - LOG10_3Q) >> S for every exponent q of a double
+# (tests/lola/test_native.py checks both over the whole range, exactly)
+LOG10_2 = (1262611, 22)
+LOG10_3Q = 524031
+G10_EMIN, G10_EMAX = -292, 324  # 10^e for e = -k: k from floor(log10(2^q)), q in [-1074, 971]
+
+
+def pow10_entry(e: int) -> tuple[int, int, bool]:
+    """(g, floor(log2(10^e)), exact): g = 10^e 2^(125 - floor(log2(10^e))), 2^125 <= g <
+    2^126, exactly when that is an integer, else rounded up (floor + 1)."""
+    if e >= 0:
+        n = 10 ** e
+        lg = n.bit_length() - 1
+        if lg <= 125:
+            return n << (125 - lg), lg, True
+        d = 1 << (lg - 125)
+        return n // d + (n % d != 0), lg, n % d == 0
+    d = 10 ** -e
+    lg = -d.bit_length()  # 2^lg <= 10^e < 2^(lg + 1): 10^-e is no power of two
+    return (1 << (125 - lg)) // d + 1, lg, False
+
+
+def pow10_table() -> str:
+    """G10 (10^e to 126 bits, two 64-bit words), G10_H (floor(log2(10^e)) + 2: the shift that
+    scales the printer's multiplier) and G10_EXACT_MAX (10^e is exact for 0 <= e <= it)."""
+    rows, hs, exact_max = [], [], None
+    for e in range(G10_EMIN, G10_EMAX + 1):
+        g, lg, exact = pow10_entry(e)
+        assert 1 << 125 <= g < 1 << 126, e
+        rows.append(f"{{{g >> 64:#x}, {g & (1 << 64) - 1:#x}}}")
+        hs.append(str(lg + 2))
+        if exact and e == (exact_max + 1 if exact_max is not None else 0):
+            exact_max = e
+    assert all(pow10_entry(e)[2] == (0 <= e <= exact_max) for e in range(G10_EMIN, G10_EMAX + 1))
+    return (f"#define G10_EMIN ({G10_EMIN})\n#define G10_EXACT_MAX {exact_max}\n"
+            f"static const uint64_t G10[{len(rows)}][2] = {{\n    " + ",\n    ".join(rows)
+            + "};\n"
+            f"static const int16_t G10_H[{len(hs)}] = {{" + ", ".join(hs) + "};")
 CTYPE_PY = {"float": "double", "int": "int64_t", "bool": "int"}
 
 
@@ -618,7 +659,8 @@ class CGen:
             reset="\n    ".join([f"W{j}_reset();" for j in range(len(self.wins))]
                               + (["RESET_CLOCK();"] if p.clock_hz is not None else [])),
             const_init="\n    ".join(self.const_init),
-            ncols=len(cols) + 1, instant=instant, row=row,
+            ncols=len(cols) + 1, instant=instant, row=row, pow10=pow10_table(),
+            l10_mul=LOG10_2[0], l10_shift=LOG10_2[1], l10_3q=LOG10_3Q,
             periodic=1 if p.clock_hz is not None else 0)
         return src, cols
 
@@ -890,110 +932,135 @@ static inline void put_int(int64_t v) {{
     put(b + k, (size_t)(24 - k));
 }}
 typedef unsigned __int128 u128;
-static uint64_t P10[20], P5[28];
+static uint64_t P10[20], P5[24];
 static void init_p10(void) {{
     uint64_t p = 1; for (int i = 0; i < 20; i++) {{ P10[i] = p; p *= 10; }}
-    p = 1; for (int i = 0; i < 28; i++) {{ P5[i] = p; p *= 5; }}
+    p = 1; for (int i = 0; i < 24; i++) {{ P5[i] = p; p *= 5; }}
 }}
-/* repr(x) (orjson's spelling if `orjson`) for 1e-11 <= |x| < 1e16 and zeros, by exact integer arithmetic (the shortest digits
-   that read back as x, the nearest of them; the rounding interval includes its ends iff the
-   mantissa is even, as strtod rounds half to even); 0 when it cannot tell (a tie, a range it
-   does not take): the caller then asks CPython */
+{pow10}
+/* repr(x) (orjson's spelling if `orjson`) for every finite double: the shortest digits that
+   read back as x, the nearest of them (the Schubfach way: R. Giulietti, "The Schubfach way to
+   render doubles", 2020). Written anew here for this unit. x = c 2^q lies in its rounding
+   interval R (the reals strtod reads back as x: both ends in iff c is even, as strtod rounds
+   half to even; the gap below a power of two is half the gap above). With 10^k <= |R| <
+   10^(k+1), R holds at most one multiple of 10^(k+1): when it does, that one is the shortest
+   (its trailing zeros off); else the shortest are the multiples of 10^k in R, and the nearest
+   of them is s 10^k or (s + 1) 10^k, the two around x. So three numbers decide: 4 x 10^-k and
+   R's ends, each scaled by 4, as floor with its last bit set when inexact ("round to odd":
+   then each comparison with an integer is exact). They come from one 64 x 128-bit product
+   with G10 (10^e, e = -k, to 126 bits: exact where 10^e is an integer that fits, else rounded
+   up, so the product exceeds the true value by less than the multiplier: when the remainder
+   is at least that, floor and inexactness are certain, else it is computed exactly or, where
+   that cannot matter in practice, left to CPython: 0). x halfway between s 10^k and (s + 1)
+   10^k takes the even one, as CPython's dtoa rounds. */
+static inline int rto(const uint64_t *g, uint64_t x, int exact, uint64_t *out) {{
+    u128 lo = (u128)x * g[1];
+    u128 s = (u128)x * g[0] + (uint64_t)(lo >> 64);   /* x g / 2^64 (floor) */
+    uint64_t rem = (uint64_t)s & ((UINT64_C(1) << 63) - 1), rlo = (uint64_t)lo;
+    uint64_t fl = (uint64_t)(s >> 63);                /* floor(x g / 2^127) */
+    if (exact) {{ *out = fl | ((rem | rlo) != 0); return 1; }}
+    if (rem == 0 && rlo < x) return 0;                /* within the margin: cannot tell */
+    *out = fl | 1; return 1;
+}}
+static uint64_t rto_div(uint64_t x, int sh, uint64_t d) {{
+    u128 n = (u128)x << sh;
+    return (uint64_t)(n / d) | (n % d != 0);
+}}
 static int fast_repr(double x, char *out, int orjson) {{
     uint64_t bits; memcpy(&bits, &x, 8);
     int neg = (int)(bits >> 63), be = (int)((bits >> 52) & 0x7ff);
     uint64_t frac = bits & ((UINT64_C(1) << 52) - 1);
     char *o = out;
     if (be == 0 && frac == 0) {{ if (neg) *o++ = '-'; memcpy(o, "0.0", 3); return (int)(o - out) + 3; }}
-    double ax = fabs(x);
-    if (be == 0 || be == 0x7ff || !(ax >= 1e-11 && ax < 1e16)) return 0;
-    uint64_t m = frac | (UINT64_C(1) << 52);
-    int e = be - 1075, sh = 0;                     /* x = m 2^e; values below are over 2^sh */
-    int inclusive = !(m & 1);
-    uint64_t dl = (frac == 0 && be > 1) ? 1 : 2;   /* the gap below a power of two is half */
-    int E10 = ((be - 1023) * 78913) >> 18, k = 0;  /* floor(e2 log10 2): at most one low */
-    u128 V = 0;
-    for (int tries = 0; ; tries++) {{
-        k = 16 - E10;                              /* x 10^k = 4m 5^k / 2^(2 - e - k) */
-        sh = 2 - e - k;
-        if (k < 1 || k > 27 || sh < 0 || sh > 120 || tries > 3) return 0;
-        V = (u128)(4 * m) * P5[k];
-        u128 q = V >> sh;
-        if (q < (u128)P10[16]) {{ E10--; continue; }}
-        if (q >= (u128)P10[16] * 10) {{ E10++; continue; }}
-        break;
+    if (be == 0x7ff) return 0;
+    uint64_t c = be ? frac | (UINT64_C(1) << 52) : frac;
+    int q = be ? be - 1075 : -1074;
+    int open = (int)(c & 1);                          /* R's ends are out: c odd */
+    uint64_t cb = c << 2, cbr = cb + 2, cbl;
+    int k;
+    if (frac != 0 || be <= 1) {{ cbl = cb - 2; k = (q * {l10_mul}) >> {l10_shift}; }}
+    else {{ cbl = cb - 1; k = (q * {l10_mul} - {l10_3q}) >> {l10_shift}; }}  /* a power of two */
+    int ei = -k - G10_EMIN;
+    const uint64_t *g = G10[ei];
+    int h = q + G10_H[ei], exact = -k >= 0 && -k <= G10_EXACT_MAX;
+    uint64_t vb, vbl, vbr;
+    if (!rto(g, cb << h, exact, &vb) || !rto(g, cbl << h, exact, &vbl)
+        || !rto(g, cbr << h, exact, &vbr)) {{
+        /* |x| >= 2^53 (k >= 1), where x 10^-k is often an integer: the exact quotient
+           (4c 2^(q-k)) / 5^k below 2^113; from k = 24 on 5^k divides no c, so no product
+           is an integer and a miss is one within 2^-64 below one: CPython's */
+        if (k < 1 || k > 23) return 0;
+        vb = rto_div(cb, q - k, P5[k]); vbl = rto_div(cbl, q - k, P5[k]);
+        vbr = rto_div(cbr, q - k, P5[k]);
     }}
-    u128 D1 = ((u128)1 << sh) - 1;
-    u128 LN = (u128)(4 * m - dl) * P5[k], HN = (u128)(4 * m + 2) * P5[k];
-    uint64_t a = inclusive ? (uint64_t)((LN + D1) >> sh) : (uint64_t)(LN >> sh) + 1;
-    uint64_t b = inclusive ? (uint64_t)(HN >> sh) : (uint64_t)((HN + D1) >> sh) - 1;
-    if (a > b) return 0;
-    /* the most trailing zeros t <= 18 a number in [a, b] can have: the largest t with
-       ceil(a / 10^t) <= floor(b / 10^t) (true for t, true for every smaller t), found by
-       steps of 8, 8, 4, 2, 1 zeros taken when they keep it true; the nested floors and
-       ceilings compose, and each step divides by a constant, which the compiler turns into
-       multiplications (a division by a variable 10^t costs ~10x more) */
-    uint64_t fl = (uint64_t)(V >> sh);             /* floor(x 10^k) */
-    uint64_t c, lo_c = a, hi_c = b, q = fl, T = 1;
-    int t = 0;
-#define ZSTEP(D, P) do {{ if (t + (D) <= 18) {{ \
-        uint64_t nl = lo_c / (P) + (lo_c % (P) != 0), nh = hi_c / (P); \
-        if (nl <= nh) {{ lo_c = nl; hi_c = nh; q /= (P); t += (D); }} }} }} while (0)
-    if (a / 10 + (a % 10 != 0) <= b / 10) {{      /* no multiple of 10 in [a, b]: none of 10^t */
-        ZSTEP(8, UINT64_C(100000000)); ZSTEP(8, UINT64_C(100000000));
-        ZSTEP(4, UINT64_C(10000)); ZSTEP(2, UINT64_C(100)); ZSTEP(1, UINT64_C(10));
+    uint64_t s = vb >> 2, dig;                        /* s 10^k <= |x| < (s + 1) 10^k */
+    int dexp = k;
+    uint64_t sp = s / 10 * 10, tp = sp + 10;          /* the multiples of 10^(k+1) around */
+    int sp_in = vbl + (uint64_t)open <= sp << 2, tp_in = (tp << 2) + (uint64_t)open <= vbr;
+    if (sp_in != tp_in) {{
+        dig = (sp_in ? sp : tp) / 10; dexp = k + 1;
+        if (dig == 0) return 0;
+        /* its trailing zeros off (at most 15: dig < 10^16): 8, 4, 2, 1 at a time, each test
+           and division by a constant (multiplications; a zero at a time was ~15 of them for
+           a short decimal such as 0.00286) */
+        if (dig % 100000000 == 0) {{ dig /= 100000000; dexp += 8; }}
+        if (dig % 10000 == 0) {{ dig /= 10000; dexp += 4; }}
+        if (dig % 100 == 0) {{ dig /= 100; dexp += 2; }}
+        if (dig % 10 == 0) {{ dig /= 10; dexp += 1; }}
+    }} else {{
+        uint64_t t = s + 1;
+        int s_in = vbl + (uint64_t)open <= s << 2, t_in = (t << 2) + (uint64_t)open <= vbr;
+        if (s_in && t_in)                             /* the nearer; halfway: the even */
+            dig = vb < (s + t) << 1 ? s : vb > (s + t) << 1 ? t : (s & 1 ? t : s);
+        else if (s_in) dig = s;
+        else if (t_in) dig = t;
+        else return 0;
     }}
-#undef ZSTEP
-    T = P10[t];
-    u128 r = V - ((u128)q * T << sh);              /* x 10^k - q T, over 2^sh */
-    u128 half = (u128)T << sh;                     /* compare 2r with T 2^sh */
-    if (2 * r < half) c = q; else if (2 * r > half) c = q + 1; else return 0;
-    if (c < lo_c) c = lo_c;
-    if (c > hi_c) c = hi_c;
-    while (c % 10 == 0) {{ c /= 10; t++; }}
-    /* digits, most significant first, right-aligned in g: 8 at a time below the top (two
-       independent halves of four, each two pairs: a short chain of constant divisions),
-       then pairs */
-    char g[24]; char *d = g + 24;
-    uint64_t v = c;
+    /* the digits into gd[0, nd), right to left: 8 at a time below the top (two independent
+       halves of four, each two pairs: a short chain of constant divisions), then pairs */
+    int nb = 64 - __builtin_clzll(dig), nd = (nb * 1233) >> 12;  /* floor(log10(2^nb)) */
+    nd += dig >= P10[nd];                             /* digits of dig (> 0) */
+    char gd[48]; char *d = gd + nd;
+    uint64_t v = dig;
     while (v >= 100000000) {{
         uint32_t w8 = (uint32_t)(v % 100000000), hi4 = w8 / 10000, lo4 = w8 % 10000;
         v /= 100000000; d -= 8;
         memcpy(d, DIG2 + (hi4 / 100) * 2, 2); memcpy(d + 2, DIG2 + (hi4 % 100) * 2, 2);
         memcpy(d + 4, DIG2 + (lo4 / 100) * 2, 2); memcpy(d + 6, DIG2 + (lo4 % 100) * 2, 2);
     }}
-    uint32_t w = (uint32_t)v;                      /* 1 <= w < 10^8 (c > 0) */
+    uint32_t w = (uint32_t)v;                         /* 1 <= w < 10^8 */
     for (; w >= 100; w /= 100) {{ d -= 2; memcpy(d, DIG2 + (w % 100) * 2, 2); }}
     if (w >= 10) {{ d -= 2; memcpy(d, DIG2 + w * 2, 2); }} else *--d = (char)('0' + w);
-    int nd = (int)(g + 24 - d);
-    int decpt = nd + t - k;
-    if (decpt > 16) return 0;
+    int decpt = nd + dexp;                            /* x = 0.DIGITS 10^decpt */
+    /* placed with copies of a fixed 16 or 17 bytes (moves, not calls; nd <= 17): at most
+       40 bytes of `out` are written, the text is what the length says */
     if (neg) *o++ = '-';
-    if (decpt <= -4 && !(orjson && decpt == -4)) {{   /* d.ddde-XX (orjson: e-X, and e-5 positional) */
-        *o++ = d[0];
-        if (nd > 1) {{ *o++ = '.'; memcpy(o, d + 1, (size_t)(nd - 1)); o += nd - 1; }}
-        int ex = 1 - decpt;
-        *o++ = 'e'; *o++ = '-';
+    if (decpt > 16 || (decpt <= -4 && !(orjson && decpt == -4))) {{
+        /* d.ddde+XX / d.ddde-XX (repr: two exponent digits at least; orjson: e-X, and
+           e-5 positional) */
+        o[0] = gd[0];
+        if (nd > 1) {{ o[1] = '.'; memcpy(o + 2, gd + 1, 16); o += nd + 1; }} else o++;
+        int ex = decpt - 1;
+        *o++ = 'e'; *o++ = ex < 0 ? '-' : '+';
+        if (ex < 0) ex = -ex;
         if (ex >= 100) {{ *o++ = (char)('0' + ex / 100); ex %= 100; *o++ = (char)('0' + ex / 10); }}
         else if (ex >= 10 || !orjson) *o++ = (char)('0' + ex / 10);
         *o++ = (char)('0' + ex % 10);
-    }} else if (decpt <= 0) {{
-        *o++ = '0'; *o++ = '.';
-        for (int i = 0; i < -decpt; i++) *o++ = '0';
-        memcpy(o, d, (size_t)nd); o += nd;
-    }} else if (decpt >= nd) {{
-        memcpy(o, d, (size_t)nd); o += nd;
-        for (int i = nd; i < decpt; i++) *o++ = '0';
-        *o++ = '.'; *o++ = '0';
-    }} else {{
-        memcpy(o, d, (size_t)decpt); o += decpt; *o++ = '.';
-        memcpy(o, d + decpt, (size_t)(nd - decpt)); o += nd - decpt;
+    }} else if (decpt <= 0) {{                       /* 0.000ddd: -decpt <= 4 zeros */
+        memcpy(o, "0.0000", 6); o += 2 - decpt;
+        memcpy(o, gd, 17); o += nd;
+    }} else if (decpt >= nd) {{                      /* ddd000.0 */
+        memcpy(o, gd, 17); memcpy(o + nd, "0000000000000000", 16);
+        o += decpt; memcpy(o, ".0", 2); o += 2;
+    }} else {{                                       /* ddd.ddd */
+        memcpy(o, gd, 16); o[decpt] = '.';
+        memcpy(o + decpt + 1, gd + decpt, 16); o += nd + 1;
     }}
     return (int)(o - out);
 }}
 
 /* Python's repr(float) (or orjson's spelling of the same digits): fast_repr where it
-   answers, else CPython's own shortest round-trip routine */
+   answers (every finite double in the tests), else CPython's own shortest round-trip routine */
 static void put_repr_finite(double x, int orjson) {{
     if (on + 40 > OCAP) flush_out();               /* fast_repr writes at most 40 bytes */
     int fk = fast_repr(x, ob + on, orjson);        /* straight into the writer's buffer */
@@ -1277,6 +1344,8 @@ static int spell_into(void (*put)(double, int), double x, int arg, char *out) {{
 }}
 /* the printer as the writer uses it (tests compare it with repr over many doubles) */
 int argus_repr(double x, char *out, int orjson) {{ return spell_into(put_repr_finite, x, orjson, out); }}
+/* the shortest-digits printer alone: 0 where it leaves x to CPython (tests count those) */
+int argus_shortest(double x, char *out, int orjson) {{ init_p10(); return fast_repr(x, out, orjson); }}
 /* format(x, ".Nf") as the writer spells it (tests compare it with Python's) */
 int argus_fixed(double x, int prec, char *out) {{ return spell_into(put_fixed, x, prec, out); }}
 long long argus_fail_line(void) {{ return fail_line; }}
