@@ -7,9 +7,11 @@ they are heavy, so `argus --help` stays fast.
 
 from __future__ import annotations
 
-import argparse
-import importlib
 import sys
+
+TYPE_CHECKING = False  # argparse is imported where a command line is parsed (see parser_classes)
+if TYPE_CHECKING:
+    import argparse
 
 COMMAND_MODULES = [
     "services.common.cli",  # status, watch
@@ -51,25 +53,44 @@ def terminal_columns() -> int:
     return columns or 80
 
 
-class HelpFormatter(argparse.HelpFormatter):
-    """argparse's help formatter given the width it would have measured itself."""
-
-    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
-                 width: int | None = None) -> None:
-        super().__init__(prog, indent_increment, max_help_position,
-                         terminal_columns() - 2 if width is None else width)
+_CLASSES: list[type] = []
 
 
-class ArgusParser(argparse.ArgumentParser):
-    """The parser of `argus` and (as their parser class) of its subcommands: HelpFormatter
-    unless a command asks for another formatter."""
+def parser_classes() -> tuple[type[argparse.HelpFormatter], type[argparse.ArgumentParser]]:
+    """(HelpFormatter, ArgusParser), defined at their first use, so argparse is imported only
+    where a command line is parsed with it: a cached `argus replay --native` never is
+    (services/lola/native: cached_command), and argparse's import was ~3 ms of it.
 
-    def __init__(self, *args, formatter_class=HelpFormatter, **kwargs) -> None:
-        super().__init__(*args, formatter_class=formatter_class, **kwargs)
+    HelpFormatter: argparse's help formatter given the width it would have measured itself.
+    ArgusParser: the parser of `argus` and (as their parser class) of its subcommands:
+    HelpFormatter unless a command asks for another formatter."""
+    if not _CLASSES:
+        import argparse
+
+        class HelpFormatter(argparse.HelpFormatter):
+            def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
+                         width: int | None = None) -> None:
+                super().__init__(prog, indent_increment, max_help_position,
+                                 terminal_columns() - 2 if width is None else width)
+
+        class ArgusParser(argparse.ArgumentParser):
+            def __init__(self, *args, formatter_class=HelpFormatter, **kwargs) -> None:
+                super().__init__(*args, formatter_class=formatter_class, **kwargs)
+
+        _CLASSES.extend((HelpFormatter, ArgusParser))
+    return _CLASSES[0], _CLASSES[1]
+
+
+def __getattr__(name: str) -> type:  # services.cli.HelpFormatter and .ArgusParser, as before
+    if name in ("HelpFormatter", "ArgusParser"):
+        return parser_classes()[name == "ArgusParser"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    parser = ArgusParser(
+    import importlib
+
+    parser = parser_classes()[1](
         prog="argus",
         description="Argus: runtime monitoring of the assumptions a UAV task plan relies on.",
         epilog="Zenoh endpoints come from ARGUS_ZENOH_CONFIG / ARGUS_ZENOH_CONNECT / "
@@ -119,6 +140,19 @@ def main(argv: list[str] | None = None) -> int:
     whole_lines()
     own_process = argv is None  # this process's own command line, not a caller's list
     argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
+    if argv[:1] == ["replay"] and "--native" in argv:
+        # a replay compiled before runs before argparse and the command modules are imported
+        # (services/lola/native: cached_command; None = anything else, parsed as always)
+        try:
+            from services.lola.native import cached_command
+
+            rc = cached_command(argv[1:], own_process)
+        except KeyboardInterrupt:
+            return 130
+        except BrokenPipeError:
+            return 0
+        if rc is not None:
+            return rc
     try:
         parser = build_parser(argv[0] if argv else None)
     except KeyboardInterrupt:  # Ctrl-C (or `argus up` stopping) while the modules load

@@ -378,7 +378,8 @@ from services.cli import main
 rc = main()
 heavy = sorted(m for m in ("services.lola.pipeline", "services.lola.runtime",
                            "services.lola.native.cgen", "zenoh", "services.lola.diagnostics",
-                           "services.lola.plan", "orjson") if m in sys.modules)
+                           "services.lola.plan", "orjson", "argparse", "json", "csv",
+                           "services.lola.cli") if m in sys.modules)
 print("FROZEN", gc.get_freeze_count() > 0)
 print("HEAVY", ",".join(heavy) or "-")
 sys.exit(rc)
@@ -424,10 +425,66 @@ def test_a_spec_compiled_before_replays_without_importing_the_compiler(tmp_path,
     assert main(["replay", str(spec), str(trace), "--out", str(out), "--native", "--quiet"]) == 0
     assert out.read_text(encoding="utf-8") == want
     assert gc.get_freeze_count() == before
-    entries = list((tmp_path / "cache" / "argus" / "native").glob("spec-*.json"))
+    entries = list((tmp_path / "cache" / "argus" / "native").glob("spec-*.cols"))
     assert len(entries) == 1
     os.chmod(entries[0], 0o666)
     assert "services.lola.native.cgen" in run()  # not trusted: compiled again
+
+
+@pytest.mark.parametrize("header", ['time,a,"b"', '"time","a",b', "time,a,b\r", "time,a,b"])
+def test_headers_are_read_as_the_csv_module_reads_them(header, tmp_path):
+    """The header's names: split at commas when the line has no quote (what csv.reader gives,
+    without importing csv), through csv.reader when it has; CRLF ends taken off."""
+    spec = compile_spec("input Double a, b\noutput Double c = a[0] - b[0]\n", "h.lola")
+    trace = tmp_path / "t.csv"
+    trace.write_bytes(f"{header}\n0.0,1.5,0.25\r\n0.5,2.5,1.0\n".encode())
+    assert native_bytes(spec, trace, tmp_path / "o.jsonl", False) == \
+        python_bytes(spec, trace, False)
+
+
+def test_the_cached_command_takes_only_the_plain_form(tmp_path, monkeypatch, capsys):
+    """`cached_command` (how services.cli.main runs a replay compiled before without argparse)
+    takes `replay SPEC TRACE --native --out F` with --only-fired, --quiet, --time-field C in
+    any order: the compiling path's bytes, its progress line. Any other spelling, a spec not
+    compiled yet or unreadable is left to argparse (None); so is a run the tier cannot take,
+    and that one is not tried again in this process."""
+    import re
+
+    from services.lola import native
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    path = tmp_path / "s.lola"
+    path.write_text("input Double a\noutput Double b = b[-1|0.0] + a[0]\n"
+                    "trigger t when b[0] > 2.0 with {v_b = b[0]}\n")
+    trace = tmp_path / "t.csv"
+    trace.write_text("time,a\n0.0,1.5\n0.5,0.25\n1.0,1e-7\n")
+    s, t, o = str(path), str(trace), str(tmp_path / "o.jsonl")
+    assert native.cached_command([s, t, "--native", "--out", o], False) is None  # not yet
+    spec = compile_spec(path.read_text(), s)
+    replay_native(spec, trace, tmp_path / "first.jsonl")
+    for argv, fired in (([s, t, "--native", "--out", o], False),
+                        (["--quiet", "--out", o, s, "--native", t, "--only-fired"], True),
+                        ([s, "--time-field", "time", t, "--out", o, "--native", "--quiet"],
+                         False)):
+        Path(o).unlink(missing_ok=True)
+        assert native.cached_command(argv, False) == 0, argv
+        assert Path(o).read_text() == python_bytes(spec, trace, fired), argv
+    err = capsys.readouterr().err
+    assert re.fullmatch(r"replayed 3 instants in \d+\.\d\d s \([\d,]+ instants/s\)\n", err)
+    for argv in ([s, t, "--native", f"--out={o}"], [s, t, "--native", "--out", o, "--strict"],
+                 [s, t, "--nat", "--out", o], [s, t, "--native", "--out", o, "--only"],
+                 [s, t, "--native"], [s, t, t, "--native", "--out", o],
+                 [s, t, "--native", "--out", "-o"], [s, t, "--native", "--out", o, "-h"],
+                 [s, "-", "--native", "--out", o], [s, t, "--native", "--out"],
+                 [str(tmp_path / "missing.lola"), t, "--native", "--out", o]):
+        assert native.cached_command(argv, False) is None, argv
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,a\n0.0,1.5\n0.5,oops\n")
+    assert native.cached_command([s, str(bad), "--native", "--out", o], False) is None
+    bad.write_text(trace.read_text())  # readable now, but this process does not try again
+    assert native.cached_command([s, str(bad), "--native", "--out", o], False) is None
+    assert native.cached_command([s, str(bad), "--native", "--out", o, "--only-fired",
+                                  "--quiet"], False) == 0  # another run: tried
 
 
 @functools.cache

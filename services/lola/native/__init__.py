@@ -19,8 +19,9 @@ this module and `build.py` import nothing heavier than ctypes for that reason.
 
 from __future__ import annotations
 
-import csv
 import ctypes
+import sys
+import time
 from pathlib import Path
 
 from .build import BuildError, load, recall, remember
@@ -56,11 +57,18 @@ def replay_native(spec, trace: Path, out: str | Path, only_fired: bool = False,
     return _run(lib, cols, trace, out, only_fired, time_field)
 
 
+_FAILED: set[tuple] = set()  # cached replays that could not run here (not tried twice)
+
+
 def replay_cached(spec_source: str, trace: Path, out: str | Path, only_fired: bool = False,
                   time_field: str | None = None) -> tuple[int, set[str]] | None:
     """`replay_native` for a spec text compiled before (None when it was not, or when this
-    run cannot take the native tier: the caller then compiles and goes the usual way)."""
+    run cannot take the native tier: the caller then compiles and goes the usual way; a run
+    that failed here is not tried again in this process)."""
     trace = Path(trace)
+    key = (spec_source, str(trace), str(out), only_fired, time_field)
+    if key in _FAILED:
+        return None
     try:
         _csv_only(trace)
         hit = recall(spec_source)
@@ -69,7 +77,58 @@ def replay_cached(spec_source: str, trace: Path, out: str | Path, only_fired: bo
         lib, cols = hit
         return _run(lib, cols, trace, out, only_fired, time_field)
     except (NativeUnavailable, BuildError, OSError):
+        _FAILED.add(key)
         return None
+
+
+def cached_command(argv: list[str], own_process: bool) -> int | None:
+    """`argus replay SPEC TRACE --native --out F [--only-fired] [--quiet] [--time-field C]`
+    (`argv` after `replay`) for a spec compiled before, read and run before argparse and the
+    command modules are imported (they were ~12 ms of a ~80 ms cached run: parser building,
+    argparse's own import and its gettext lookups). None for anything else — another option,
+    an `--opt=value` spelling, an abbreviation, a value or name starting with '-', a spec not
+    in the cache, a run the tier cannot take — and `services.cli.main` then parses the line
+    with argparse and runs `cmd_replay` as always (the same outcome, the same messages)."""
+    values = {"--out": None, "--time-field": None}
+    flags = {"--native": False, "--only-fired": False, "--quiet": False}
+    names: list[str] = []
+    it = iter(argv)
+    for a in it:
+        if a in flags:
+            flags[a] = True
+        elif a in values:
+            v = next(it, None)
+            if v is None or v.startswith("-"):
+                return None
+            values[a] = v
+        elif a.startswith("-"):
+            return None
+        else:
+            names.append(a)
+    if len(names) != 2 or not flags["--native"] or not values["--out"]:
+        return None
+    try:
+        with open(names[0], encoding="utf-8") as fh:
+            src = fh.read()
+    except (OSError, UnicodeDecodeError):
+        return None  # cmd_replay says why
+    started = time.monotonic()
+    hit = replay_cached(src, Path(names[1]), values["--out"], flags["--only-fired"],
+                        values["--time-field"])
+    if hit is None:
+        return None
+    if not flags["--quiet"]:
+        print(progress_line(hit[0], time.monotonic() - started), file=sys.stderr)
+    if own_process:  # as cmd_replay: the exit need not sweep start-up's objects for cycles
+        import gc
+
+        gc.freeze()
+    return 0
+
+
+def progress_line(n: int, dt: float) -> str:
+    """What `argus replay` says on stderr when it is done (unless --quiet)."""
+    return f"replayed {n} instants in {dt:.2f} s ({n / dt if dt else 0:,.0f} instants/s)"
 
 
 def _csv_only(trace: Path) -> None:
@@ -80,7 +139,14 @@ def _csv_only(trace: Path) -> None:
 def _run(lib, cols: list[str], trace: Path, out: str | Path, only_fired: bool,
          time_field: str | None) -> tuple[int, set[str]]:
     with trace.open(newline="", encoding="utf-8") as fh:
-        header = next(csv.reader([fh.readline()]), None) or []
+        line = fh.readline()
+    if '"' in line or "\0" in line:  # quoting (or a NUL csv refuses): the csv module reads it
+        import csv
+
+        header = next(csv.reader([line]), None) or []
+    else:  # what csv.reader gives for a line without quotes, without importing csv
+        line = line.rstrip("\r\n")
+        header = line.split(",") if line else []
     if len(set(header)) != len(header):
         raise NativeUnavailable("a CSV header with a repeated column")
     tcol = time_field or ("time" if "time" in header else
@@ -106,4 +172,5 @@ def _run(lib, cols: list[str], trace: Path, out: str | Path, only_fired: bool,
     return int(rc), set(header)
 
 
-__all__ = ["NativeUnavailable", "native_source", "replay_cached", "replay_native"]
+__all__ = ["NativeUnavailable", "cached_command", "native_source", "progress_line",
+           "replay_cached", "replay_native"]

@@ -5,7 +5,7 @@ owned by this user; a shared object is named by the SHA-256 of its source, the c
 identity and the flags, and is loaded only if it is a regular file owned by this user that
 nobody else can write (never what another user could have put there). Built with
 `-ffp-contract=off` and no fast-math: every floating-point operation stays the IEEE operation
-the Python path performs. Beside the shared objects, `spec-KEY.json` entries (same trust
+the Python path performs. Beside the shared objects, `spec-KEY.cols` entries (same trust
 rules) map a spec text, keyed with the digest of the compiler's own files, to its shared
 object and input columns: `recall` finds a compiled replay without compiling the spec.
 """
@@ -13,7 +13,6 @@ object and input columns: `recall` finds a compiled replay without compiling the
 from __future__ import annotations
 
 import ctypes
-import json
 import os
 import stat
 import sys
@@ -160,6 +159,11 @@ def fast_key(spec_source: str) -> str:
                                      sys.version]).encode()).hexdigest()[:32]
 
 
+# a cache entry: this line, the shared object's name, then one input column per line (plain
+# text: json's import was ~2 ms of a cached start)
+ENTRY_MAGIC = "argus-native-entry 1"
+
+
 def remember(spec_source: str, so: Path, cols: list[str]) -> None:
     """Note that this spec text compiles to `so` reading these columns (best effort: a
     cache that cannot be written only costs the next run its compile)."""
@@ -167,10 +171,12 @@ def remember(spec_source: str, so: Path, cols: list[str]) -> None:
 
     try:
         d = cache_dir()
-        entry = d / f"spec-{fast_key(spec_source)}.json"
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".json")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump({"so": so.name, "cols": cols}, fh)
+        if any("\n" in c or "\r" in c for c in cols):  # a line per column: not writable
+            return
+        entry = d / f"spec-{fast_key(spec_source)}.cols"
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".cols")
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write("".join(f"{line}\n" for line in [ENTRY_MAGIC, so.name, *cols]))
         os.replace(tmp, entry)
     except (OSError, BuildError):
         return
@@ -180,16 +186,18 @@ def recall(spec_source: str) -> tuple[ctypes.PyDLL, list[str]] | None:
     """(loaded replay, input columns) of a spec text compiled before, or None. Both the
     entry and the shared object must be this user's and unwritable by others."""
     d = cache_dir()
-    entry = d / f"spec-{fast_key(spec_source)}.json"
+    entry = d / f"spec-{fast_key(spec_source)}.cols"
     if not _trusted(entry):
         return None
     try:
-        meta = json.loads(entry.read_text(encoding="utf-8"))
-        name, cols = meta["so"], meta["cols"]
-    except (OSError, ValueError, KeyError, TypeError):
+        text = entry.read_text(encoding="utf-8")
+    except (OSError, ValueError):
         return None
-    if (not isinstance(name, str) or "/" in name or not name.startswith("replay-")
-            or not isinstance(cols, list) or not all(isinstance(c, str) for c in cols)):
+    magic, _, rest = text.partition("\n")
+    if magic != ENTRY_MAGIC or not rest.endswith("\n"):  # another format, or cut short
+        return None
+    name, *cols = rest[:-1].split("\n")
+    if "/" in name or not name.startswith("replay-") or not name.endswith(".so"):
         return None
     so = d / name
     if not _trusted(so):
