@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import sys
 import types
-from pathlib import Path
 
 TYPE_CHECKING = False  # (typing itself is a few ms of a cached native replay's start)
 if TYPE_CHECKING:  # the stages import on first use: `import services.lola` stays light
@@ -68,6 +67,8 @@ def _name(filename: str, name: str | None) -> str | None:
     if name:
         return name
     if filename and not filename.startswith("<"):
+        from pathlib import Path  # here: a cached native replay's start imports no pathlib
+
         return Path(filename).stem
     return None
 

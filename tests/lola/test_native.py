@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from services.lola import compile_spec
 from services.lola.cli import replay
 from services.lola.native import NativeUnavailable, native_source, replay_native
+from services.lola.native.cgen import column_of
 
 ROOT = Path(__file__).resolve().parents[2]
 SHAPES = [ROOT / "benchmarks" / "engine" / "bounds.lola",
@@ -99,7 +100,7 @@ def cells_for(ty: str):
 
 @st.composite
 def traces(draw, spec):
-    names = [(i.binding.trace_name, str(i.ty)) for i in spec.plan.input_infos]
+    names = [(column_of(i.binding), str(i.ty)) for i in spec.plan.input_infos]
     n = draw(st.integers(1, 40))
     steps = draw(st.lists(st.integers(0, 3), min_size=n, max_size=n))
     lines = ["time," + ",".join(c for c, _ in names)]
@@ -283,7 +284,7 @@ def test_every_spec_is_covered_with_the_same_bytes_or_refused_by_name(path, tmp_
     import random
 
     rng = random.Random(path.name)
-    names = [(i.binding.trace_name, str(i.ty)) for i in spec.plan.input_infos]
+    names = [(column_of(i.binding), str(i.ty)) for i in spec.plan.input_infos]
     lines = ["time," + ",".join(c for c, _ in names)]
     for k in range(400):
         row = [f"{k / 10:.2f}"]
@@ -381,6 +382,7 @@ heavy = sorted(m for m in ("services.lola.pipeline", "services.lola.runtime",
                            "services.lola.plan", "orjson", "argparse", "json", "csv",
                            "services.lola.cli") if m in sys.modules)
 print("FROZEN", gc.get_freeze_count() > 0)
+print("PATHLIB", "pathlib" in sys.modules)
 print("HEAVY", ",".join(heavy) or "-")
 sys.exit(rc)
 """
@@ -399,22 +401,26 @@ def test_a_spec_compiled_before_replays_without_importing_the_compiler(tmp_path,
     trace = write_csv(tmp_path / "t.csv", 600, seed=4)
     want = python_bytes(spec_of(spec), trace, False)
 
-    def run() -> str:
+    def run(*flags: str) -> str:
         out = tmp_path / "o.jsonl"
         if out.exists():
             out.unlink()
-        p = subprocess.run([sys.executable, "-c", CACHED_RUN, "replay", str(spec), str(trace),
-                            "--out", str(out), "--native", "--quiet"], capture_output=True,
-                           text=True, cwd=ROOT, env=env, timeout=300)
+        p = subprocess.run([sys.executable, *flags, "-c", CACHED_RUN, "replay", str(spec),
+                            str(trace), "--out", str(out), "--native", "--quiet"],
+                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
         assert p.returncode == 0, p.stderr
         assert out.read_text(encoding="utf-8") == want
         frozen = p.stdout.split("FROZEN ")[1].split()[0] == "True"
         heavy = p.stdout.split("HEAVY ")[1].strip()
         assert frozen == (heavy == "-"), p.stdout  # frozen exactly on the cached path
+        if flags:  # without `site` (so without the editable install's finder, which imports
+            # pathlib itself), from the checkout: the cached path imports no pathlib either
+            assert p.stdout.split("PATHLIB ")[1].split()[0] == "False", p.stdout
         return heavy
 
     assert "services.lola.native.cgen" in run()  # the first run compiles
     assert run() == "-"  # the second finds it: no compiler, no zenoh
+    assert run("-S") == "-"
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     import gc
 
@@ -429,6 +435,69 @@ def test_a_spec_compiled_before_replays_without_importing_the_compiler(tmp_path,
     assert len(entries) == 1
     os.chmod(entries[0], 0o666)
     assert "services.lola.native.cgen" in run()  # not trusted: compiled again
+
+
+NESTED = """input Double alt from telemetry position.rel_alt
+input Double north from telemetry position.north
+input Bool armed from telemetry status.armed
+input Int n from telemetry gps.satellites
+input Double speed
+output Double up = alt[0] + north[-1|0.0] - speed[0]
+trigger high when armed[0] && alt[0] > 1.0 with {v_n = n[0]}
+"""
+
+
+@functools.cache
+def _nested():
+    return compile_spec(NESTED, "nested.lola")
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_inputs_bound_to_a_field_read_the_dotted_column(tmp_path, data):
+    """`from telemetry position.rel_alt` reads the CSV column `position.rel_alt` (the Python
+    path nests dotted headers into maps): random traces, columns in any order, a dotted
+    column no input reads beside them; the same bytes and the same top-level columns."""
+    spec = _nested()
+    cols = {"position.rel_alt": "Double", "position.north": "Double", "status.armed": "Bool",
+            "gps.satellites": "Int", "position.extra": "Double", "speed": "Double"}
+    order = data.draw(st.permutations(sorted(cols)))
+    n = data.draw(st.integers(1, 30))
+    lines = ["time," + ",".join(order)]
+    for k in range(n):
+        lines.append(",".join([f"{k / 4:.2f}"] + [data.draw(cells_for(cols[c])) for c in order]))
+    trace = tmp_path / "t.csv"
+    trace.write_text("\n".join(lines) + "\n")
+    for only_fired in (False, True):
+        assert native_bytes(spec, trace, tmp_path / "n.jsonl", only_fired) == \
+            python_bytes(spec, trace, only_fired)
+    seen: dict = {}
+    ref = io.StringIO()
+    replay(spec, trace, ref, facts=seen)
+    assert replay_native(spec, trace, tmp_path / "n.jsonl")[1] == seen["columns"] == \
+        {"time", "position", "status", "gps", "speed"}
+
+
+@pytest.mark.parametrize("header", [
+    "time,position,position.rel_alt,status.armed,gps.satellites,position.north,speed",
+    "time,position.rel_alt,position.rel_alt.x,position.north,status.armed,gps.satellites,speed",
+    "time,time.x,position.rel_alt,position.north,status.armed,gps.satellites,speed",
+    "time,position.rel_alt,position.north,status.armed,gps.satellites,speed,speed.x"])
+def test_a_column_that_nests_otherwise_is_left_to_the_python_path(header, tmp_path):
+    """Dotted headers that would make a read column a map, or a map's field something else,
+    on the Python path (a plain `position` beside `position.*` is overridden there and is
+    fine): refused by name, before a row is read."""
+    spec = _nested()
+    trace = tmp_path / "t.csv"
+    cells = {"time": "0.0", "status.armed": "true", "gps.satellites": "3"}
+    trace.write_text(header + "\n" + ",".join(cells.get(h, "1.5") for h in header.split(","))
+                     + "\n")
+    if header.startswith("time,position,"):
+        assert native_bytes(spec, trace, tmp_path / "n.jsonl", False) == \
+            python_bytes(spec, trace, False)
+        return
+    with pytest.raises(NativeUnavailable, match="beside dotted columns"):
+        replay_native(spec, trace, tmp_path / "n.jsonl")
 
 
 @pytest.mark.parametrize("header", ['time,a,"b"', '"time","a",b', "time,a,b\r", "time,a,b"])

@@ -20,11 +20,15 @@ this module and `build.py` import nothing heavier than ctypes for that reason.
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
 import time
-from pathlib import Path
 
 from .build import BuildError, load, recall, remember
+
+TYPE_CHECKING = False  # pathlib is not imported on a cached start (see build.py)
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 class NativeUnavailable(Exception):
@@ -44,9 +48,10 @@ def native_source(spec) -> tuple[str, list[str]]:
 def replay_native(spec, trace: Path, out: str | Path, only_fired: bool = False,
                   time_field: str | None = None) -> tuple[int, set[str]]:
     """Replay `trace` (CSV) through `spec` into the file `out`: (instants written, the
-    trace's columns). The file is complete when this returns; on NativeUnavailable it may
+    trace's top-level columns: a dotted header counts as its first part, as the Python path
+    nests it). The file is complete when this returns; on NativeUnavailable it may
     hold a partial output, which the Python path then overwrites."""
-    trace = Path(trace)
+    trace = os.fspath(trace)
     _csv_only(trace)
     source, cols = native_source(spec)
     try:
@@ -65,7 +70,7 @@ def replay_cached(spec_source: str, trace: Path, out: str | Path, only_fired: bo
     """`replay_native` for a spec text compiled before (None when it was not, or when this
     run cannot take the native tier: the caller then compiles and goes the usual way; a run
     that failed here is not tried again in this process)."""
-    trace = Path(trace)
+    trace = os.fspath(trace)
     key = (spec_source, str(trace), str(out), only_fired, time_field)
     if key in _FAILED:
         return None
@@ -113,7 +118,7 @@ def cached_command(argv: list[str], own_process: bool) -> int | None:
     except (OSError, UnicodeDecodeError):
         return None  # cmd_replay says why
     started = time.monotonic()
-    hit = replay_cached(src, Path(names[1]), values["--out"], flags["--only-fired"],
+    hit = replay_cached(src, names[1], values["--out"], flags["--only-fired"],
                         values["--time-field"])
     if hit is None:
         return None
@@ -131,14 +136,15 @@ def progress_line(n: int, dt: float) -> str:
     return f"replayed {n} instants in {dt:.2f} s ({n / dt if dt else 0:,.0f} instants/s)"
 
 
-def _csv_only(trace: Path) -> None:
-    if trace.suffix.lower() != ".csv":
-        raise NativeUnavailable(f"{trace.suffix or 'this'} traces (only .csv)")
+def _csv_only(trace: str) -> None:
+    suffix = os.path.splitext(trace)[1]
+    if suffix.lower() != ".csv":
+        raise NativeUnavailable(f"{suffix or 'this'} traces (only .csv)")
 
 
-def _run(lib, cols: list[str], trace: Path, out: str | Path, only_fired: bool,
+def _run(lib, cols: list[str], trace: str, out: str | Path, only_fired: bool,
          time_field: str | None) -> tuple[int, set[str]]:
-    with trace.open(newline="", encoding="utf-8") as fh:
+    with open(trace, newline="", encoding="utf-8") as fh:
         line = fh.readline()
     if '"' in line or "\0" in line:  # quoting (or a NUL csv refuses): the csv module reads it
         import csv
@@ -156,9 +162,15 @@ def _run(lib, cols: list[str], trace: Path, out: str | Path, only_fired: bool,
     missing = [c for c in cols if c not in header]
     if missing:
         raise NativeUnavailable(f"inputs without a column ({', '.join(missing)})")
+    if any("." in h for h in header):  # dotted headers nest into maps (traces.nest_columns)
+        nested = [c for c in {tcol, *cols} if any(h.startswith(c + ".") for h in header)
+                  or any(c.startswith(h + ".") for h in header if "." in h)]
+        if nested:  # the Python path reads such a column as a map, or a map as its field
+            raise NativeUnavailable(f"columns {', '.join(sorted(nested))} beside dotted "
+                                    "columns that nest into or under them")
     idx = [header.index(tcol)] + [header.index(c) for c in cols]
     arr = (ctypes.c_int * len(idx))(*idx)
-    rc = lib.argus_replay(str(trace).encode(), str(out).encode(), arr, len(header),
+    rc = lib.argus_replay(trace.encode(), os.fspath(out).encode(), arr, len(header),
                           1 if only_fired else 0)
     if rc == -1:
         raise OSError(f"native replay: cannot read {trace} or write {out}")
@@ -169,7 +181,7 @@ def _run(lib, cols: list[str], trace: Path, out: str | Path, only_fired: bool,
                                 f"(column {what}: empty, integer-looking in a Double column, "
                                 "not a number, a time going back, a tick time it cannot "
                                 "divide exactly, or a cell count off)")
-    return int(rc), set(header)
+    return int(rc), {h.partition(".")[0] for h in header}  # top-level names, as nested
 
 
 __all__ = ["NativeUnavailable", "cached_command", "native_source", "progress_line",

@@ -16,7 +16,6 @@ import ctypes
 import os
 import stat
 import sys
-from pathlib import Path
 
 try:  # CPython's own SHA-256 (the same digests): hashlib loads OpenSSL first, 3-4 ms of a
     from _sha256 import sha256  # 0.1 s cached start
@@ -24,7 +23,9 @@ except ImportError:  # another Python: hashlib's
     from hashlib import sha256
 
 # shutil, subprocess and tempfile are imported where a compile needs them: a cached start
-# (`recall`) imports neither (they were a third of this module's import time)
+# (`recall`) imports neither (they were a third of this module's import time); paths are
+# strings (os.path), not pathlib: pathlib imports re, fnmatch and urllib.parse, ~4 ms of a
+# cached start where nothing imported it before (a regular, not editable, install)
 
 FLAGS = ("-O2", "-std=gnu11", "-shared", "-fPIC", "-ffp-contract=off", "-fno-fast-math",
          "-fno-strict-aliasing")
@@ -44,7 +45,18 @@ def compiler() -> str:
     return cc
 
 
+_IDS: dict[str, str] = {}
+
+
 def _compiler_id(cc: str) -> str:
+    """The first line of `cc --version`, asked once per compiler path in a process (each
+    `load` asked again: a process start per replay, most of a cached load's time)."""
+    if cc not in _IDS:
+        _IDS[cc] = _ask_compiler_id(cc)
+    return _IDS[cc]
+
+
+def _ask_compiler_id(cc: str) -> str:
     import subprocess
 
     try:
@@ -54,10 +66,10 @@ def _compiler_id(cc: str) -> str:
     return p.stdout.splitlines()[0] if p.stdout else cc
 
 
-def cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    d = Path(base) / "argus" / "native"
-    d.mkdir(parents=True, exist_ok=True, mode=0o700)
+def cache_dir() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    d = os.path.join(base, "argus", "native")
+    os.makedirs(d, mode=0o700, exist_ok=True)
     st = os.lstat(d)
     if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
         raise BuildError(f"{d}: not a private folder of this user (want mode 0700, owner "
@@ -65,7 +77,7 @@ def cache_dir() -> Path:
     return d
 
 
-def _trusted(path: Path) -> bool:
+def _trusted(path: str) -> bool:
     try:
         st = os.lstat(path)
     except FileNotFoundError:
@@ -74,28 +86,29 @@ def _trusted(path: Path) -> bool:
             and not st.st_mode & 0o022)
 
 
-def load(source: str) -> tuple[ctypes.PyDLL, Path]:
+def load(source: str) -> tuple[ctypes.PyDLL, str]:
     """The shared object of `source` and its path, compiled once per (source, compiler,
     flags)."""
     cc = compiler()
     key = sha256("\0".join([source, _compiler_id(cc), *FLAGS,
                                     sys.version]).encode()).hexdigest()[:32]
     d = cache_dir()
-    so = d / f"replay-{key}.so"
+    so = os.path.join(d, f"replay-{key}.so")
     if key in _LOADED:
         return _LOADED[key], so
     if not _trusted(so):
         import subprocess
         import tempfile
 
-        if so.exists() or so.is_symlink():
-            so.unlink()
+        if os.path.lexists(so):
+            os.unlink(so)
         with tempfile.TemporaryDirectory(dir=d) as tmp:
-            c = Path(tmp) / "unit.c"
-            c.write_text(source, encoding="utf-8")
-            out = Path(tmp) / "unit.so"
+            c = os.path.join(tmp, "unit.c")
+            with open(c, "w", encoding="utf-8") as fh:
+                fh.write(source)
+            out = os.path.join(tmp, "unit.so")
             try:
-                p = subprocess.run([cc, *FLAGS, "-o", str(out), str(c), "-lm"],
+                p = subprocess.run([cc, *FLAGS, "-o", out, c, "-lm"],
                                    capture_output=True, text=True, timeout=300)
             except (OSError, subprocess.TimeoutExpired) as err:
                 raise BuildError(f"{cc}: {err}") from None
@@ -108,9 +121,9 @@ def load(source: str) -> tuple[ctypes.PyDLL, Path]:
     return lib, so
 
 
-def _open(so: Path) -> ctypes.PyDLL:
+def _open(so: str) -> ctypes.PyDLL:
     # PyDLL: calls keep the GIL (the unit calls CPython's float formatting)
-    lib = ctypes.PyDLL(str(so))
+    lib = ctypes.PyDLL(so)
     lib.argus_replay.restype = ctypes.c_longlong
     lib.argus_replay.argtypes = [ctypes.c_char_p, ctypes.c_char_p,
                                  ctypes.POINTER(ctypes.c_int), ctypes.c_int, ctypes.c_int]
@@ -124,7 +137,8 @@ def _open(so: Path) -> ctypes.PyDLL:
 
 
 # ---- the start-up shortcut: spec text -> its compiled replay, without the spec compiler ----
-_LOLA = Path(__file__).resolve().parents[1]  # services/lola: everything that shapes the output
+# services/lola: everything that shapes the output
+_LOLA = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))
 _DIGEST: list[str] = []
 
 
@@ -142,13 +156,13 @@ def compiler_digest() -> str:
     return _DIGEST[0]
 
 
-def _compiler_files(folder: Path, rel: str) -> list[tuple[str, os.stat_result]]:
+def _compiler_files(folder: str, rel: str) -> list[tuple[str, os.stat_result]]:
     found = []
     with os.scandir(folder) as it:
         for e in it:
             if e.is_dir(follow_symlinks=False):
                 if e.name != "__pycache__":
-                    found += _compiler_files(Path(e.path), f"{rel}{e.name}/")
+                    found += _compiler_files(e.path, f"{rel}{e.name}/")
             elif e.name.endswith((".py", ".lark", ".lola")):
                 found.append((rel + e.name, e.stat()))
     return found
@@ -164,7 +178,7 @@ def fast_key(spec_source: str) -> str:
 ENTRY_MAGIC = "argus-native-entry 1"
 
 
-def remember(spec_source: str, so: Path, cols: list[str]) -> None:
+def remember(spec_source: str, so: str, cols: list[str]) -> None:
     """Note that this spec text compiles to `so` reading these columns (best effort: a
     cache that cannot be written only costs the next run its compile)."""
     import tempfile
@@ -173,10 +187,10 @@ def remember(spec_source: str, so: Path, cols: list[str]) -> None:
         d = cache_dir()
         if any("\n" in c or "\r" in c for c in cols):  # a line per column: not writable
             return
-        entry = d / f"spec-{fast_key(spec_source)}.cols"
+        entry = os.path.join(d, f"spec-{fast_key(spec_source)}.cols")
         fd, tmp = tempfile.mkstemp(dir=d, suffix=".cols")
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write("".join(f"{line}\n" for line in [ENTRY_MAGIC, so.name, *cols]))
+            fh.write("".join(f"{line}\n" for line in [ENTRY_MAGIC, os.path.basename(so), *cols]))
         os.replace(tmp, entry)
     except (OSError, BuildError):
         return
@@ -186,11 +200,12 @@ def recall(spec_source: str) -> tuple[ctypes.PyDLL, list[str]] | None:
     """(loaded replay, input columns) of a spec text compiled before, or None. Both the
     entry and the shared object must be this user's and unwritable by others."""
     d = cache_dir()
-    entry = d / f"spec-{fast_key(spec_source)}.cols"
+    entry = os.path.join(d, f"spec-{fast_key(spec_source)}.cols")
     if not _trusted(entry):
         return None
     try:
-        text = entry.read_text(encoding="utf-8")
+        with open(entry, encoding="utf-8") as fh:
+            text = fh.read()
     except (OSError, ValueError):
         return None
     magic, _, rest = text.partition("\n")
@@ -199,7 +214,7 @@ def recall(spec_source: str) -> tuple[ctypes.PyDLL, list[str]] | None:
     name, *cols = rest[:-1].split("\n")
     if "/" in name or not name.startswith("replay-") or not name.endswith(".so"):
         return None
-    so = d / name
+    so = os.path.join(d, name)
     if not _trusted(so):
         return None
     return _open(so), cols

@@ -6,8 +6,9 @@ byte-identical, floats printed shortest round-trip as repr and orjson print them
 printer, `fast_repr` in TEMPLATE, with CPython's routine behind it for what it cannot tell):
 
 - an event clock or one periodic clock (`@ N Hz [phase P]`: ticks as Monitor._periodic emits
-  them; not per-stream clocks), no future offsets; held inputs (no `event`), read from flat
-  CSV columns of numbers or true/false with a value in every cell;
+  them; not per-stream clocks), no future offsets; held inputs (no `event`), read from CSV
+  columns of numbers or true/false with a value in every cell (an input bound to a field,
+  `from telemetry position.rel_alt`, reads the dotted column `position.rel_alt`);
 - Bool, Int (64-bit, wrapping as the Python path does) and Double streams, and records of
   those (flattened to one C variable per field);
 - null: a scalar value carries a null flag beside it (`null` literals, null defaults, empty
@@ -59,6 +60,14 @@ CTYPE = {"Double": "double", "Int": "int64_t", "Bool": "int"}
 LOG10_2 = (1262611, 22)
 LOG10_3Q = 524031
 G10_EMIN, G10_EMAX = -292, 324  # 10^e for e = -k: k from floor(log10(2^q)), q in [-1074, 971]
+
+
+def column_of(binding) -> str:
+    """The CSV column an input reads: its trace name, or for a field path the dotted header
+    the Python path nests into a map (`position.rel_alt`: traces.nest_columns; the
+    reader checks no other header makes it something else)."""
+    path = () if binding.path == ("*",) else binding.path
+    return ".".join((binding.trace_name, *path))
 
 
 def pow10_entry(e: int) -> tuple[int, int, bool]:
@@ -240,9 +249,9 @@ class CGen:
             if s.ty.name not in CTYPE:
                 raise Unsupported(f"input {s.id} of type {s.ty} (only Bool, Int, Double inputs)")
             b = s.input.binding
-            if "." in b.trace_name or b.path not in ((), ("*",)):
-                raise Unsupported(f"input {s.id} bound to a nested column "
-                                  f"{'.'.join((b.trace_name, *b.path))}")
+            if "." in b.trace_name or any("." in part for part in b.path):
+                raise Unsupported(f"input {s.id} bound to a column whose name has a dot "
+                                  f"({'.'.join((b.trace_name, *b.path))})")
         for s in p.schedule:
             if s.kind not in ("output", "define", "trigger", "trigger_field", "instance",
                               "template", "param", "window"):
@@ -622,7 +631,7 @@ class CGen:
             if self.stream_null.get(s.id):
                 rings.append(f"static int HN_{v}[D_{v}];")
                 stores.append(f"HN_{v}[m % D_{v}] = n_{v};")
-        cols = [s.input.binding.trace_name for s in p.inputs]
+        cols = [column_of(s.input.binding) for s in p.inputs]
         inputs, parse = [], []
         for k, s in enumerate(p.inputs):
             n = self.var[s.id]
