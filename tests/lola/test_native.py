@@ -447,6 +447,59 @@ trigger high when armed[0] && alt[0] > 1.0 with {v_n = n[0]}
 """
 
 
+LOGS = """-- logs beside triggers: the snapshot of every input, output and define (records,
+-- nulls, non-finite Doubles as null, Ints, Bools), a log with and without a trigger firing
+data Pair = Pair {lo, hi :: Double}
+input Double x
+input Int k
+input Bool b
+define Pair span = Pair {lo = x[-1|x[0]], hi = x[0] * 1e300}
+define Double ratio = if k[0] == 0 then null else x[0] / k[0]
+output Double grow = span[0].hi * 1e10
+output Int acc = acc[-1|0] + k[0]
+output Bool up = x[0] > x[-1|0.0]
+trigger rising when up[0] && b[0] with {v_acc = acc[0]}
+log when b[0] && acc[0] % 3 == 0
+log when ratio[0] != null && ratio[0] > 1.0
+"""
+
+
+@functools.cache
+def _logs():
+    return compile_spec(LOGS, "logs.lola")
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_logs_write_the_snapshot_the_python_path_writes(tmp_path, data):
+    """`log when ...`: `"log": true` and the snapshot (inputs, outputs, defines in the Python
+    path's order, as json.dumps writes them) after the triggers, on random traces, full and
+    --only-fired (a log alone makes an instant fired)."""
+    spec = _logs()
+    trace = tmp_path / "r.csv"
+    trace.write_text(data.draw(traces(spec)))
+    only_fired = data.draw(st.booleans())
+    got = native_bytes(spec, trace, tmp_path / "n.jsonl", only_fired)
+    assert got == python_bytes(spec, trace, only_fired)
+
+
+def test_a_log_instant_carries_its_snapshot(tmp_path):
+    """One trace through LOGS, read back: a log instant carries the snapshot, others not."""
+    import json
+
+    spec = _logs()
+    trace = tmp_path / "t.csv"
+    trace.write_text("time,x,k,b\n0.0,1.5,3,true\n0.5,2.5,0,false\n1.0,9.0,2,false\n")
+    text = native_bytes(spec, trace, tmp_path / "n.jsonl", False)
+    assert text == python_bytes(spec, trace, False)
+    lines = [json.loads(ln) for ln in text.splitlines()]
+    assert [ln.get("log", False) for ln in lines] == [True, False, True]
+    assert lines[0]["snapshot"] == {"x": 1.5, "k": 3, "b": True, "grow": None, "acc": 3,
+                                    "up": True, "span": {"lo": 1.5, "hi": 1.5e300},
+                                    "ratio": 0.5}
+    assert "snapshot" not in lines[1] and lines[2]["snapshot"]["ratio"] == 4.5
+
+
 @functools.cache
 def _nested():
     return compile_spec(NESTED, "nested.lola")

@@ -21,6 +21,8 @@ printer, `fast_repr` in TEMPLATE, with CPython's routine behind it for what it c
 - sliding windows (windows.py): count/sum/avg/min/max/last/all/any over time (the same
   buckets, combined in the same order) and over values; not integral;
 - triggers with `with` fields and messages (placeholders without a format spec, or `.Nf`).
+- logs (`log when ...`): `"log": true` and the snapshot of every input, output and define,
+  as the Python path writes it (not beside parameterized streams).
 
 Anything else raises `Unsupported` naming the construct and where it is: the caller falls
 back to the Python path and says so. Where the Python path's runtime type of a Double value
@@ -241,8 +243,8 @@ class CGen:
             raise Unsupported("future offsets (s[+k|d])")
         if p.actuations:
             raise Unsupported("actuations")
-        if p.logs:
-            raise Unsupported("log declarations")
+        if p.logs and any(s.kind in ("instance", "template", "param") for s in p.schedule):
+            raise Unsupported("log declarations beside parameterized streams (their snapshot)")
         for s in p.inputs:
             if s.input.event:
                 raise Unsupported(f"event input {s.id}")
@@ -253,7 +255,7 @@ class CGen:
                 raise Unsupported(f"input {s.id} bound to a column whose name has a dot "
                                   f"({'.'.join((b.trace_name, *b.path))})")
         for s in p.schedule:
-            if s.kind not in ("output", "define", "trigger", "trigger_field", "instance",
+            if s.kind not in ("output", "define", "trigger", "trigger_field", "log", "instance",
                               "template", "param", "window"):
                 raise Unsupported(f"stream {s.id} of kind {s.kind}")
             if s.delay:
@@ -818,7 +820,9 @@ class CGen:
         p = self.plan
         w: list[str] = []
         fired = " || ".join(self.fires(t.cond) for t in p.triggers) or "0"
-        w.append(f"int fired = {fired};")
+        logged = " || ".join(self.fires(x) for x in p.logs) or "0"
+        w.append(f"int logged = {logged};")
+        w.append(f"int fired = {fired} || logged;")
         w.append("if (only_fired && !fired) goto next;")
         w.append('PUT("{\\"seq\\": "); put_int((int64_t)m); PUT(", \\"time\\": "); '
                  "put_time(t);")
@@ -847,7 +851,7 @@ class CGen:
                 w.append(f"size_t len_{v} = on - at_{v};")
         w.append('PUT("}");')
         if p.triggers:
-            w.append("if (fired) {")
+            w.append(f"if ({' || '.join(self.fires(t.cond) for t in p.triggers)}) {{")
             w.append('PUT(", \\"triggers\\": ["); int nt = 0;')
             for t in p.triggers:
                 w.append(f"if ({self.fires(t.cond)}) {{")
@@ -894,6 +898,15 @@ class CGen:
                     w.append('PUT("}}");')
                 w.append("}")
             w.append('PUT("]");')
+            w.append("}")
+        if p.logs:  # "log": true and every input, output and define (json.dumps, as with)
+            w.append("if (logged) {")
+            w.append('PUT(", \\"log\\": true, \\"snapshot\\": {");')
+            snap = [s.id for s in p.inputs] + list(p.outputs) + list(p.defines)
+            for k, sid in enumerate(snap):
+                w.append(f"PUT({c_string((', ' if k else '') + json.dumps(sid) + ': ')});")
+                self.put_stream(sid, "repr", w)
+            w.append('PUT("}");')
             w.append("}")
         w.append('PUT("}\\n"); written++;')
         w.append("next:;")
