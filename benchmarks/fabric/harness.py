@@ -5,6 +5,7 @@ source time, outputs timed with one monotonic clock in this process."""
 from __future__ import annotations
 
 import contextlib
+import os
 import statistics
 import subprocess
 import sys
@@ -110,6 +111,11 @@ class Fabric:
                 raise RuntimeError(f"timed out waiting for {what}")
             time.sleep(0.02)
 
+    def cpu(self, wid: str | None = None) -> float:
+        """CPU seconds (user + system) the worker process has used so far: steadier than
+        wall-clock latency on a loaded host."""
+        return process_cpu(self.workers[wid or self.first].pid)
+
     def status(self, wid: str | None = None) -> dict[str, Any]:
         return client.workers_status(self.session, timeout=1.0).get(wid or self.first, {})
 
@@ -161,6 +167,17 @@ class Fabric:
                 proc.kill()
                 proc.wait()
         self.tmp.cleanup()
+
+
+def process_cpu(pid: int) -> float:
+    """user + system CPU seconds of a live process (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def load() -> str:
+    """The host's 1-minute load average, for every printed figure."""
+    return f"load {os.getloadavg()[0]:.1f}"
 
 
 def pace(hz: float, n: int, fabric: Fabric, t_base: float = 0.0) -> list[float]:

@@ -18,7 +18,7 @@ import zenoh
 from services.common import codec, keys
 from services.common.config import open_session, settings_from_env
 
-from .harness import VEHICLE, network, pace, position, summarize
+from .harness import VEHICLE, load, network, pace, position, summarize
 
 ECHO_VEHICLE = f"{VEHICLE}-echo"
 
@@ -114,7 +114,7 @@ def raw_latency(mode: str, seconds: float, hz: float = 1000.0):
                     lat.append(recv - sent[i])
             s = summarize(lat)
             print(f"raw hop  {mode:<6} put -> echo @ {hz:.0f} Hz: {s}  (echoes "
-                  f"{len(hop.received)}/{n})", flush=True)
+                  f"{len(hop.received)}/{n}; {load()})", flush=True)
             return s
         finally:
             hop.close()

@@ -27,7 +27,7 @@ import time
 from services.common.config import settings_from_env
 from services.monitor import client
 
-from .harness import Fabric, network, pace, summarize
+from .harness import Fabric, load, network, pace, summarize
 
 HZ = 1000.0
 
@@ -60,6 +60,7 @@ def latency(mode: str, seconds: float, specs: int = 1):
             fab.load(names)
             n = int(seconds * HZ)
             warm = min(500, n // 5)
+            cpu0 = fab.cpu()
             sent = pace(HZ, n, fab)
             deadline = time.monotonic() + 10
             while min(len(fab.received.get(s, [])) for s in names) < n and time.monotonic() < deadline:
@@ -71,13 +72,15 @@ def latency(mode: str, seconds: float, specs: int = 1):
                     if warm <= i < n:
                         lat.append(recv - sent[i])
             got = min(len(fab.received.get(s, [])) for s in names)
+            cpu = fab.cpu() - cpu0
             full = fab.status()
             st = full["counters"]
             inside = (full["info"].get("dispatch_ms") or {}).get("v1") or {}
             print(f"latency  {mode:<6} {specs:>2} spec(s) @ {HZ:.0f} Hz: {summarize(lat)}  "
                   f"(outputs {got}/{n} per spec, worker dropped {st['dropped']}; inside the worker, "
                   f"last {inside.get('n')}: p50 {inside.get('p50', 0):.3f} ms p99 {inside.get('p99', 0):.3f} ms "
-                  f"max {inside.get('max', 0):.3f} ms; sender stalls > 2 ms: {stalls(sent)})", flush=True)
+                  f"max {inside.get('max', 0):.3f} ms; sender stalls > 2 ms: {stalls(sent)}; worker CPU "
+                  f"{cpu * 1e6 / n:.0f} us/sample; shed {st.get('shed', 0)}; {load()})", flush=True)
             return summarize(lat)
         finally:
             fab.close()
@@ -132,11 +135,13 @@ def sustained(specs: int, seconds: float, hz: float = HZ) -> None:
             names = [f"sus{i}" for i in range(specs)]
             fab.load(names)
             n = int(seconds * hz)
+            cpu0 = fab.cpu()
             sent = pace(hz, n, fab)
             end = time.perf_counter()
             while sum(len(fab.received.get(s, [])) for s in names) < n * specs and time.perf_counter() - end < 10:
                 time.sleep(0.02)
             lag = time.perf_counter() - end
+            cpu = fab.cpu() - cpu0
             got = sum(len(fab.received.get(s, [])) for s in names)
             lat = [recv - sent[round(t * hz)] for s in names for recv, t, *_ in fab.received.get(s, [])]
             full = fab.status()
@@ -146,7 +151,9 @@ def sustained(specs: int, seconds: float, hz: float = HZ) -> None:
                   f"drained {lag * 1e3:.0f} ms after the last sample, latency {summarize(lat)}, "
                   f"dropped {st['dropped']}; inside the worker (all {specs} specs of a sample): "
                   f"p50 {inside.get('p50', 0):.3f} ms p99 {inside.get('p99', 0):.3f} ms max {inside.get('max', 0):.3f} ms; "
-                  f"sender stalls > 2 ms: {stalls(sent, 1.0 / hz)}", flush=True)
+                  f"sender stalls > 2 ms: {stalls(sent, 1.0 / hz)}; worker CPU {cpu:.2f} s = "
+                  f"{cpu * 1e6 / (n * specs):.0f} us per spec-instant ({cpu / seconds * 100:.0f} % of a core); "
+                  f"shed {st.get('shed', 0)}; {load()}", flush=True)
         finally:
             fab.close()
 

@@ -12,7 +12,10 @@ up). Three rounds: no slow subscriber, slow subscriber with the SLOW publisher o
 on DROP. Printed per round: FAST samples received and their latency (due time → callback,
 one host clock), the rate the putting thread achieved, SLOW samples received (the slow
 subscriber stops sleeping at the end and takes what is still queued: under BLOCK nothing is
-lost, under DROP what the publisher shed is missing).
+lost, under DROP what the publisher shed is missing). A fourth round puts both keys through
+the worker's outbox (services/monitor/outbox.py: bounded per-publisher queues, one sender
+thread, BLOCK): the putting thread never waits, and what exceeds the bound is shed, counted
+per key (printed).
 
     python -m benchmarks.fabric.slow_subscriber [--seconds 5] [--hz 1000] [--slow-ms 20]
                                                 [--bytes 256]
@@ -29,6 +32,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Any
 
 import zenoh
 
@@ -90,10 +94,19 @@ def finish(proc: subprocess.Popen) -> list[tuple[int, int]]:
 def one_round(env: dict[str, str], label: str, slow: str | None, seconds: float, hz: float,
               slow_ms: float, size: int) -> None:
     session = open_session(settings_from_env(dict(env)))
-    fast_pub = session.declare_publisher(FAST, express=True,
-                                         congestion_control=zenoh.CongestionControl.BLOCK)
-    cc = zenoh.CongestionControl.DROP if slow == "drop" else zenoh.CongestionControl.BLOCK
-    slow_pub = session.declare_publisher(SLOW, express=True, congestion_control=cc)
+    outbox = None
+    if slow == "outbox":
+        from services.monitor.outbox import Outbox
+
+        outbox = Outbox(lambda key: session.declare_publisher(
+            key, congestion_control=zenoh.CongestionControl.BLOCK))
+        fast_pub: Any = outbox.publisher(FAST)
+        slow_pub: Any = outbox.publisher(SLOW)
+    else:
+        fast_pub = session.declare_publisher(FAST, express=True,
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
+        cc = zenoh.CongestionControl.DROP if slow == "drop" else zenoh.CongestionControl.BLOCK
+        slow_pub = session.declare_publisher(SLOW, express=True, congestion_control=cc)
     fast = start("fast", env, slow_ms)
     slower = start("slow", env, slow_ms) if slow else None
     time.sleep(1.0)  # discovery (peers on loopback)
@@ -112,6 +125,11 @@ def one_round(env: dict[str, str], label: str, slow: str | None, seconds: float,
         if time.perf_counter() - before > 0.002:
             stalls += 1
     elapsed = time.perf_counter() - t0
+    shed = ""
+    if outbox is not None:
+        info = outbox.info()
+        shed = (f"; outbox shed {info['shed']} (SLOW {info['shed_by_key'].get(SLOW, 0)}, "
+                f"FAST {info['shed_by_key'].get(FAST, 0)})")
     time.sleep(2.0)  # let what is in flight arrive
     got = finish(fast)
     slow_got = len(finish(slower)) if slower else 0
@@ -120,10 +138,13 @@ def one_round(env: dict[str, str], label: str, slow: str | None, seconds: float,
             + (f", latency ms p50 {summarize(lat).p50:.2f} p99 {summarize(lat).p99:.2f} "
                f"max {max(lat):.1f}" if len(lat) > 2 else "")
             + f"; puts at {n / elapsed:,.0f}/s (target {hz:,.0f}), SLOW puts > 2 ms: {stalls}"
-            + (f"; SLOW received {slow_got}/{n}" if slow else ""))
+            + (f"; SLOW received {slow_got}/{n}" if slow else "") + shed)
     print(line, flush=True)
-    slow_pub.undeclare()
-    fast_pub.undeclare()
+    if outbox is not None:
+        outbox.close()
+    else:
+        slow_pub.undeclare()
+        fast_pub.undeclare()
     session.close()
 
 
@@ -143,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{a.bytes} B payloads, slow callback {a.slow_ms:g} ms (it takes "
           f"{1000 / a.slow_ms:.0f} samples/s)")
     for label, slow in (("no slow subscriber", None), ("slow subscriber, SLOW on BLOCK", "block"),
-                        ("slow subscriber, SLOW on DROP", "drop")):
+                        ("slow subscriber, SLOW on DROP", "drop"),
+                        ("slow subscriber, both via outbox", "outbox")):
         with network("peer") as env:
             one_round(env, label, slow, a.seconds, a.hz, a.slow_ms, max(8, a.bytes))
     return 0

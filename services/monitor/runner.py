@@ -234,6 +234,9 @@ class SpecRunner:
         self.gate: Callable[[], bool] | None = None
         self._held: list[tuple[Any, bytes, str]] = []
         self.held_dropped = 0
+        # moved away without a final checkpoint: what still waits in the worker's outbox
+        # (outbox.py) is dropped at `release`, not sent next to the successor's outputs
+        self._discard_queued = False
 
     # ---- handover ---------------------------------------------------------------------------
     def resume(self, cp: dict[str, Any]) -> dict[str, Any]:
@@ -557,6 +560,7 @@ class SpecRunner:
         if final and self.state == "running":
             self._checkpoint(final=True)
         self.state = "moved"
+        self._discard_queued = not final
         self.drop_held()
         if self.recorder:
             self.recorder.close(keep_empty=False)
@@ -566,7 +570,11 @@ class SpecRunner:
         """Undeclare this runner's publishers (after `finish` or `abandon`)."""
         self.released = True
         for pub in (self._out, self._verdict, *self._events.values(), *([self._cp] if self._cp else [])):
-            self.fabric.release(pub)
+            discard = getattr(pub, "discard", None) if self._discard_queued else None
+            if discard is not None:
+                discard()  # counted by the outbox (`outbox_discarded`)
+            else:
+                self.fabric.release(pub)
         self._events.clear()
 
     def describe(self) -> dict[str, Any]:

@@ -103,11 +103,23 @@ def non_finite(value: Any, depth: int = 0) -> bool:
     update) and the runtime's NULL (a present null, binding.py) are finite: a null input
     is a value of every type, not an input error."""
     if isinstance(value, float):
-        return not math.isfinite(value)
+        return not _isfinite(value)
     if depth >= 3:
         return False
     if isinstance(value, dict):
-        return any(non_finite(v, depth + 1) for v in value.values())
-    if isinstance(value, list | tuple):
-        return any(non_finite(v, depth + 1) for v in value[:64])
+        values: Any = value.values()
+    elif isinstance(value, list | tuple):
+        values = value[:64]
+    else:
+        return False
+    # hot path (every arrival of a whole-record input): a loop, not a generator per level
+    for v in values:
+        if isinstance(v, float):
+            if not _isfinite(v):
+                return True
+        elif isinstance(v, dict | list | tuple) and non_finite(v, depth + 1):
+            return True
     return False
+
+
+_isfinite = math.isfinite

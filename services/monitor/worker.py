@@ -46,6 +46,7 @@ from .dispatch import VehicleGroup
 from .fence import FreezeFence
 from .handover import STANDBY_DEPTH, StandbyBuffer, describe_gap
 from .membership import Confirmer, bounded_epoch, confirmed_members, probe
+from .outbox import DEFAULT_DEPTH, Outbox
 from .ownership import Claim, decide
 from .placement import WorkerRef, eligible
 from .runner import SpecRunner
@@ -160,6 +161,11 @@ class MonitorWorker(Service):
         self.checkpoint_interval = checkpoint_interval
         self._fresh_checked = 0.0
         self.fence = FreezeFence(0.6 * lease_s, lambda gap: self._control.put(("frozen", gap)))
+        # the runners' publishers, behind bounded queues and one sender thread (outbox.py):
+        # a subscriber that stops reading costs shed outputs, counted, not a stalled dispatcher
+        self.outbox = Outbox(self._declare_publisher, gate=self.fence.ok, count=self.counters.add,
+                             depth=int(os.environ.get("ARGUS_OUTBOX_DEPTH", DEFAULT_DEPTH)))
+        self.counters.add("shed", 0)  # listed by `argus status` from the start
         self._pause: dict[str, Any] | None = None  # a fence trip being judged
         self._vanished_at: dict[str, float] = {}  # worker id -> when its token went
         self._lease_s = lease_s
@@ -215,7 +221,7 @@ class MonitorWorker(Service):
         self._actuator_thread.start()
         # fail-stop (services/common/failstop.py): if one of these ends while the worker runs,
         # the process exits, its tokens go and the others take its specs over
-        self.critical_threads += [self._control_thread, self._actuator_thread, self.fence._thread,
+        self.critical_threads += [self._control_thread, self._actuator_thread, self.fence._thread, self.outbox.thread,
                                   self._compiler_thread, self._compiler_small_thread]
         if self._confirmer is not None:
             self.critical_threads.append(self._confirmer._thread)
@@ -960,6 +966,7 @@ class MonitorWorker(Service):
         for name in list(self.runners):
             self._abandon(name, final=True)
         if self._claim_tokens:
+            self.outbox.flush(2.0)  # the final checkpoints leave this process first (outbox.py)
             time.sleep(0.2)  # the final checkpoints travel ahead of the claim withdrawals
         for name in list(self._claim_tokens):
             self._release_claim(name)
@@ -983,9 +990,13 @@ class MonitorWorker(Service):
 
     # ---- Fabric (used by runners) -----------------------------------------------------------
     def publisher(self, key: str) -> Any:
-        return self.session.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.BLOCK)
+        return self.outbox.publisher(key)
+
+    def _declare_publisher(self, key: str) -> Any:
+        return self.session.declare_publisher(key, express=False, congestion_control=zenoh.CongestionControl.BLOCK)
 
     def release(self, publisher: Any) -> None:
+        """After what it has queued is sent (outbox.py)."""
         with contextlib.suppress(Exception):
             publisher.undeclare()
 
@@ -1099,6 +1110,7 @@ class MonitorWorker(Service):
             "state_dir": str(self.store.dir) if self.store.dir else None,
             "queued": sum(g.pending() for g in self.groups.values()),
             "dispatch_ms": {v: g.latency() for v, g in sorted(self.groups.items())},
+            "outbox": self.outbox.info(),
         }
 
     # ---- lifecycle --------------------------------------------------------------------------
@@ -1127,5 +1139,6 @@ class MonitorWorker(Service):
         self._compiler.put(None)
         self._compiler_small.put(None)
         self._actuator_thread.join(timeout=2)
+        self.outbox.close(2.0)  # the last outputs and final checkpoints, then the publishers
         time.sleep(0)  # let the last puts leave before the session closes
         super().close()
