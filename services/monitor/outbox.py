@@ -140,6 +140,18 @@ class Outbox:
                 self._cond.wait(min(left, 0.05))
         return True
 
+    def wait_closed(self, outlets: list[Any], timeout: float = 5.0) -> bool:
+        """Wait until these outlets' queues are sent (or discarded) and they are undeclared:
+        a spec reported stopped publishes nothing more."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while any(id(o) in self._outlets for o in outlets):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(min(left, 0.05))
+        return True
+
     def pending(self) -> int:
         with self._cond:
             return len(self._fifo)
@@ -183,10 +195,11 @@ class Outbox:
     def _send(self, outlet: Outlet, data: bytes | None, encoding: str | None) -> None:
         """One entry: a put (data), or the undeclaring of `outlet` (None)."""
         if data is None:
-            with self._cond:
-                self._outlets.pop(id(outlet), None)
             with contextlib.suppress(Exception):
                 outlet.pub.undeclare()
+            with self._cond:
+                self._outlets.pop(id(outlet), None)
+                self._cond.notify_all()  # wait_closed() waiters
             return
         gate = self.gate
         while gate is not None and not gate():

@@ -237,6 +237,7 @@ class SpecRunner:
         # moved away without a final checkpoint: what still waits in the worker's outbox
         # (outbox.py) is dropped at `release`, not sent next to the successor's outputs
         self._discard_queued = False
+        self.released_publishers: list[Any] = []
 
     # ---- handover ---------------------------------------------------------------------------
     def resume(self, cp: dict[str, Any]) -> dict[str, Any]:
@@ -569,7 +570,8 @@ class SpecRunner:
     def release(self) -> None:
         """Undeclare this runner's publishers (after `finish` or `abandon`)."""
         self.released = True
-        for pub in (self._out, self._verdict, *self._events.values(), *([self._cp] if self._cp else [])):
+        self.released_publishers = [self._out, self._verdict, *self._events.values(), *([self._cp] if self._cp else [])]
+        for pub in self.released_publishers:
             discard = getattr(pub, "discard", None) if self._discard_queued else None
             if discard is not None:
                 discard()  # counted by the outbox (`outbox_discarded`)

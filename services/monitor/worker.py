@@ -751,6 +751,8 @@ class MonitorWorker(Service):
         # stopped between two instants, after the samples queued ahead of the unload: the status
         # lists it (running) until then, so "not running" means no more outputs are computed
         self._group(runner.vehicle).remove(runner)
+        # ... and after its last outputs left the outbox (bounded: a stuck link may hold them)
+        self.outbox.wait_closed(runner.released_publishers, timeout=3.0)
         self.runners.pop(name, None)
         self._release_claim(name)
         with self._limiter_lock:

@@ -5,6 +5,7 @@ never a caller (the dispatcher) that waits; what is not shed arrives, in order."
 from __future__ import annotations
 
 import dataclasses
+import struct
 import threading
 import time
 from typing import Any
@@ -14,6 +15,8 @@ import zenoh
 from services.common.config import settings_from_env, zenoh_config
 from services.monitor.outbox import Outbox
 from tests.support import wait_until
+
+BLOB = 16 * 1024  # a sample's size in the hostile test: ~500 of them fill the link (~8 MB)
 
 
 class Recorded:
@@ -79,8 +82,9 @@ def test_a_moved_spec_s_queue_is_discarded_and_counted_an_ended_one_is_flushed()
         assert moved.discard() == 3  # moved away: never sent next to the successor's outputs
         ended.undeclare()  # ended here: its last outputs still go out, then the publisher
         moved.put(b"late")  # a put after the end is refused, counted
+        assert not box.wait_closed([ended], 0.2)  # fenced: its last outputs have not left
         up[0] = True
-        assert box.flush(30.0)
+        assert box.wait_closed([ended, moved], 30.0)
         assert log == [("ended", b"e0"), ("ended", b"e1"), ("ended", b"e2"), ("moved", "undeclared"),
                        ("ended", "undeclared")]
         info = box.info()
@@ -103,10 +107,10 @@ def test_a_subscriber_that_never_reads_costs_counted_sheds_not_a_waiting_caller(
     reader = zenoh.open(zenoh_config(settings))
     writer = zenoh.open(conf)
     reading = threading.Event()
-    got: list[int] = []
+    got: list[int] = []  # the index of each sample received, in order
 
     def never_reads(sample: zenoh.Sample) -> None:
-        got.append(len(sample.payload.to_bytes()))
+        got.append(struct.unpack_from("<I", sample.payload.to_bytes())[0])
         reading.wait()  # zenoh's thread for this link is stuck here until the end
 
     sub = reader.declare_subscriber("argus/test/slow", never_reads)
@@ -114,66 +118,69 @@ def test_a_subscriber_that_never_reads_costs_counted_sheds_not_a_waiting_caller(
                  depth=4)
     try:
         slow, fast = box.publisher("argus/test/slow"), box.publisher("argus/test/fast")
-        slow_puts = 0
+        shed_at: set[int] = set()  # indices of the slow key's samples the outbox shed
+        made = [0]
 
-        def put_and_wait_sent(data: bytes, timeout: float) -> bool:
-            """Put one sample; whether its put returned within `timeout` s."""
-            nonlocal slow_puts
-            before = slow.sent
-            slow.put(data)
-            slow_puts += 1
+        def put(size: int) -> None:
+            """One indexed sample on the slow key; note whether the outbox shed it."""
+            before = slow.shed
+            slow.put(struct.pack("<I", made[0]) + bytes(size))
+            if slow.shed != before:
+                shed_at.add(made[0])
+            made[0] += 1
+
+        def returned(timeout: float) -> bool:
+            """Whether every put made so far returned within `timeout` s."""
             deadline = time.monotonic() + timeout
-            while slow.sent == before:
+            while slow.sent + slow.shed < made[0]:
                 if time.monotonic() > deadline:
                     return False
                 time.sleep(0.001)
             return True
 
-        # until the subscriber has its first sample: from then on it reads nothing
-        for _ in range(600):
-            put_and_wait_sent(b"probe", 10.0)
-            if got:
-                break
+        # until the subscriber has its first sample (the ones before its subscription
+        # reached the writer went nowhere): from then on it reads nothing
+        while not got:
+            assert made[0] < 600, "the subscriber never received a sample"
+            put(0)
+            returned(10.0)
             time.sleep(0.05)
-        assert got, "the subscriber never received a sample"
         # fill the socket buffers and Zenoh's queue until one put does not return
-        blob = bytes(1 << 20)
-        for _ in range(500):
-            if not put_and_wait_sent(blob, 2.0):
+        while True:
+            assert made[0] < 5000, "5000 samples went into a link nobody reads and no put waited"
+            put(BLOB)
+            if not returned(2.0):
                 break
-        else:
-            raise AssertionError("500 MB went into a link nobody reads and no put waited")
-        print(f"the put of sample {slow_puts} (1 MiB each after the probes) waits")
+        print(f"the put of sample {made[0] - 1} ({BLOB} B each after the probes) waits")
         sent_before = box.info()["sent"]
-        made = 0
         done = threading.Event()
 
         def caller() -> None:  # the dispatcher's part: these must all return
-            nonlocal made
-            nonlocal slow_puts
             for i in range(20):
-                slow.put(blob)
+                put(BLOB)
                 fast.put(b"%d" % i)
-                made += 2
-                slow_puts += 1
             done.set()
 
         th = threading.Thread(target=caller, daemon=True)
         th.start()
-        assert done.wait(60.0), f"the caller waited on the stuck link ({made} puts returned)"
+        assert done.wait(60.0), "the caller waited on the stuck link"
         info = box.info()
         assert info["sent"] == sent_before, "the premise: the sender was waiting on the stuck link"
         shed = info["shed_by_key"]
         assert shed["argus/test/slow"] >= 20 - 4 and shed["argus/test/fast"] >= 20 - 4, info
-        assert info["shed"] == sum(shed.values())
+        assert info["shed"] == sum(shed.values()) and len(shed_at) == slow.shed
         # nothing is unaccounted for: each put was sent, is waiting, or was shed
-        assert slow.sent + slow.queued + slow.shed == slow_puts
+        assert slow.sent + slow.queued + slow.shed == made[0]
         assert fast.sent + fast.queued + fast.shed == 20
         reading.set()
         assert box.flush(120.0)
         assert slow.queued == 0 and fast.queued == 0
         assert fast.sent == 20 - shed["argus/test/fast"]
-        wait_until(lambda: len(got) == slow.sent, 120.0, "every put that was not shed to arrive")
+        # every sample from the first one received on arrives, in order, but those shed
+        expected = [i for i in range(got[0], made[0]) if i not in shed_at]
+        wait_until(lambda: len(got) >= len(expected), 120.0,
+                   f"the {len(expected)} samples not shed to arrive ({len(got)} so far)")
+        assert got == expected
     finally:
         reading.set()
         box.close()
