@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Callable, Iterator
-from itertools import chain, islice
+from itertools import chain, islice, repeat
 from pathlib import Path
 from typing import Any
 
@@ -88,10 +88,9 @@ def parse_cell(s: str) -> Any:
 
 
 def _numeric_chunks(path: Path, chunk: int) -> Iterator[tuple[list[str], list[list]]] | None:
-    """Fast path for CSVs of numbers and true/false (numpy's C parser; a small converter for
-    Bool columns); None when the file is not one (the csv module then reads it)."""
-    import numpy as np
-
+    """Fast path for CSVs of numbers and true/false (split and float/int in C through `map`,
+    numpy's C parser where that refuses a chunk; a small converter for Bool columns); None
+    when the file is not one (the csv module then reads it)."""
     with open(path, encoding="utf-8") as fh:
         header = next(csv.reader([fh.readline()]), None)
         sample = [ln for ln in (fh.readline() for _ in range(50)) if ln.strip()]
@@ -117,11 +116,16 @@ def _numeric_chunks(path: Path, chunk: int) -> Iterator[tuple[list[str], list[li
     # stays exact); a cell that does not fit (a fraction, beyond 64 bits) sends its chunk of
     # `chunk` lines and the rest of the file (the whole file if in the first) to the csv module, where ints stay Python ints and the Int input converter rejects
     # values outside 64 bits
-    dtype = [(f"c{j}", np.int64 if k == "int" else np.float64) for j, k in enumerate(kinds)]
-
     def parse(lines: list[str]):
-        """One chunk of lines -> its columns (numpy's C parser), or None when a cell does
-        not fit its column's kind."""
+        """One chunk of lines -> its columns, or None when a cell does not fit its column's
+        kind: `_plain_columns` when it can tell, else numpy's C parser."""
+        cols = _plain_columns(lines, kinds)
+        return cols if cols is not None else numpy_parse(lines)
+
+    def numpy_parse(lines: list[str]):
+        import numpy as np
+
+        dtype = [(f"c{j}", np.int64 if k == "int" else np.float64) for j, k in enumerate(kinds)]
         try:
             data = np.loadtxt(lines, delimiter=",", dtype=dtype, ndmin=1,
                               converters=bool_cols or None)
@@ -159,6 +163,79 @@ def _numeric_chunks(path: Path, chunk: int) -> Iterator[tuple[list[str], list[li
                 done += len(lines)
                 yield header, parsed
     return chunks()
+
+
+# a chunk holding any of these is left to numpy (which skips blank and '#' lines, strips
+# spaces): with none of them, and ASCII, float() and int() read a cell exactly as numpy's
+# loadtxt does (both through CPython's correctly rounded strtod; ints: sign and digits),
+# and a cell either refuses goes to numpy, which decides as before
+_PLAIN_REFUSED = ("_", " ", "\t", "\r", "\f", "\v", "#", '"', "'", "n", "N", "i", "I")
+_PLAIN_BOOLS = {"true": True, "false": False}
+_INT64 = (-(2 ** 63), 2 ** 63 - 1)
+
+
+def _plain_columns(lines: list[str], kinds: list[str]) -> list[list] | None:
+    """One chunk of CSV lines -> its columns without numpy (its import is ~0.2 s of a
+    replay's CPU, more than the parse of 10^5 rows), or None when numpy must decide: a
+    refused character, a line of another width, a cell float()/int() refuses, an int beyond
+    64 bits (numpy sends that chunk to the csv module's path, which keeps it exact)."""
+    text = "".join(lines)
+    if not text.isascii() or any(c in text for c in _PLAIN_REFUSED):
+        return None
+    width = len(kinds)
+    if list(map(str.count, lines, repeat(","))).count(width - 1) != len(lines):
+        return None
+    body = text.rstrip("\n").replace("\n", ",")
+    cols = _json_columns(body, kinds, len(lines))
+    if cols is not None:
+        return cols
+    cells = body.split(",")
+    if len(cells) != width * len(lines):  # an empty line (the last one without newline)
+        return None
+    cols = []
+    try:
+        for j, kind in enumerate(kinds):
+            col = cells[j::width]
+            if kind == "float":
+                cols.append(list(map(float, col)))
+            elif kind == "int":
+                vals = list(map(int, col))
+                if vals and (min(vals) < _INT64[0] or max(vals) > _INT64[1]):
+                    return None
+                cols.append(vals)
+            else:
+                cols.append(list(map(_PLAIN_BOOLS.__getitem__, col)))
+    except (ValueError, KeyError):
+        return None
+    return cols
+
+
+_KIND_TYPES = {"float": {float}, "int": {int}, "bool": {bool}}
+
+
+def _json_columns(body: str, kinds: list[str], n: int) -> list[list] | None:
+    """The chunk's cells (lines joined by commas) read as one JSON array by orjson: numbers
+    straight to floats and ints with no string per cell (4x faster than split + float). Its
+    numbers are correctly rounded, as float()'s (checked on 2.7 million halfway and
+    near-halfway decimals: tests/lola/test_csv_plain.py keeps a sample). None unless every
+    cell is JSON and of its column's kind: a float column's "5", "-0" or "5." and an int
+    beyond 64 bits are left to `float`/`int` (and "-0" stays -0.0)."""
+    import orjson
+
+    try:
+        flat = orjson.loads("[" + body + "]")
+    except orjson.JSONDecodeError:
+        return None
+    width = len(kinds)
+    if len(flat) != width * n:
+        return None
+    cols = [flat[j::width] for j in range(width)]
+    for col, kind in zip(cols, kinds, strict=True):
+        if col and set(map(type, col)) != _KIND_TYPES[kind]:
+            return None
+        if kind == "int" and col and (min(col) < _INT64[0] or max(col) > _INT64[1]):
+            return None
+    return cols
 
 
 def _bool_cell(cell: str) -> float:
