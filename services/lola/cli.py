@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time as _time
+from itertools import chain, compress, repeat
+from operator import is_
 from pathlib import Path
 
 TYPE_CHECKING = False  # neither typing nor orjson is imported by a cached native replay's start
@@ -186,12 +189,12 @@ _FIX = dict.fromkeys(_SPECIAL, "null")
 _BOOLS = {True: "true", False: "false", None: "null"}
 
 
-def _column_text(ty, col, to_json) -> list[str]:
+def _column_text(ty, col, to_json, records=None) -> list[str]:
     """One column of values -> their JSON texts, column-wise.
 
     Numbers go through one orjson call per column (shortest round-trip floats, NaN/inf and
     None as null) and a split: float `repr` one value at a time was the replay's bottleneck.
-    """
+    Records of scalar fields are written field by field (`_record_texts`)."""
     n = ty.name
     if n in ("Double", "Int"):
         import orjson
@@ -204,12 +207,62 @@ def _column_text(ty, col, to_json) -> list[str]:
             return [fix(x, x) for x in texts]
     if n == "Bool":
         return list(map(_BOOLS.__getitem__, col))
+    if records is not None and ty.is_record:
+        texts = _record_texts(col, ty, records)
+        if texts is not None:
+            return texts
     dumps = json.dumps
     return [dumps(to_json(v)) for v in col]
 
 
+def _record_texts(col: list, ty, records) -> list[str] | None:
+    """`json.dumps(to_json(v))` of every record of a column, built field by field: one
+    column of texts per field (`_value_texts`, as the trigger fields), then one %-template
+    per record. None when a field is neither Double, Int, Bool, String nor such a record
+    (lists: the caller dumps value by value)."""
+    from operator import attrgetter
+
+    from .types import py_field
+
+    fields = records[ty.name]
+    present = [v for v in col if v is not None]
+    try:
+        values = [list(map(attrgetter(py_field(f)), present)) for f, _t in fields]
+    except AttributeError:  # not this spec's record class: the generic path decides
+        return None
+    texts = []
+    for (_f, t), vals in zip(fields, values, strict=True):
+        if t.name in ("Double", "Int", "Bool"):
+            texts.append(_value_texts(vals, t.name == "Double"))
+        elif t.name == "String":
+            texts.append([json.dumps(v) for v in vals])
+        elif t.is_record and not t.is_list:
+            sub = _record_texts(vals, t, records)
+            if sub is None:
+                return None
+            texts.append(sub)
+        else:
+            return None
+    tmpl = "{" + ", ".join(json.dumps(f).replace("%", "%%") + ": %s" for f, _t in fields) + "}"
+    got = list(map(tmpl.__mod__, zip(*texts, strict=True))) if fields else ["{}"] * len(present)
+    if len(present) == len(col):
+        return got
+    it = iter(got)
+    return ["null" if v is None else next(it) for v in col]
+
+
+def _scatter(dst: list, idx: list[int], vals) -> None:
+    """dst[idx[k]] = vals[k] for every k (one C-level pass)."""
+    for _ in map(dst.__setitem__, idx, vals):
+        pass
+
+
 class _Writer:
-    """Rows -> JSON lines (the replay output shape in the module docstring), column-wise."""
+    """Rows -> JSON lines (the replay output shape in the module docstring), column-wise.
+
+    A chunk's text is one `str.join` over the pieces of every line, laid out in one flat
+    list by slice assignment (constant text, then each column's value texts, then the side
+    text and the line end): no formatting per line."""
 
     def __init__(self, monitor, out, only_fired: bool = False):
         self.m = monitor
@@ -217,10 +270,19 @@ class _Writer:
         self.count = 0
         self.only_fired = only_fired
         plan = monitor.spec.plan
+        self.records = plan.records
         self.slots = [(i + 2, plan.streams[name].ty, j) for name, i, j in monitor._out_slots]
-        body = ", ".join(json.dumps(name).replace("%", "%%") + ": %s"
-                         for name, _i, _j in monitor._out_slots)
-        self.template = '{"seq": %s, "time": %s, "streams": {' + body + "}"
+        names = [json.dumps(name) for name, _i, _j in monitor._out_slots]
+        # the text before each value of a line (seq, time, each output), then the close of
+        # "streams" (joined to the side text and the line end, one piece per line)
+        heads = ['{"seq": ', ', "time": ']
+        if names:
+            heads += [', "streams": {' + names[0] + ": "] + [", " + nm + ": " for nm in names[1:]]
+            self.close = "}"
+        else:
+            self.close = ', "streams": {}'
+        self.heads = heads
+        self.end = self.close + "}\n"
         self.flags = [i + 2 for _, i, _f in monitor._trig_slots] + [
             i + 2 for i in monitor._log_slots]
         self.acts = bool(monitor._act_slots)
@@ -237,19 +299,37 @@ class _Writer:
             found.update(k for k, v in enumerate(col) if v is True)
         return sorted(found)
 
-    def _lines(self, rows: list[tuple]) -> tuple[list[str], list[tuple]]:
-        """The base JSON text of each row (without the closing brace), column-wise."""
-        cols = list(zip(*rows, strict=True))
+    def _text(self, cols: list[tuple], n: int, sides: list[str]) -> str:
+        """The JSON lines of n rows (their columns), each ended by its piece of `sides`."""
         texts = [list(map(str, cols[0])), _column_text(self.time_ty, cols[1], None)]
-        texts += [_column_text(ty, cols[i], j) for i, ty, j in self.slots]
-        tmpl = self.template
-        return [tmpl % t for t in zip(*texts, strict=True)], cols
+        texts += [_column_text(ty, cols[i], j, self.records) for i, ty, j in self.slots]
+        stride = 2 * len(self.heads) + 1
+        flat = [""] * (n * stride)
+        for k, (head, col) in enumerate(zip(self.heads, texts, strict=True)):
+            flat[2 * k::stride] = [head] * n
+            flat[2 * k + 1::stride] = col
+        flat[stride - 1::stride] = sides
+        return "".join(flat)
 
     def rows(self, rows: list[tuple]) -> None:
         if not rows:
             return
+        n = len(rows)
+        cols = list(zip(*rows, strict=True))
+        close, end = self.close, self.end
         if self.side_text is not None:
-            self._rows_text(rows)
+            sides = self.side_text(rows, cols)
+            if self.only_fired:
+                picked = [k for k, x in enumerate(sides) if x]
+                if picked:
+                    sub = [rows[k] for k in picked]
+                    self.out.write(self._text(list(zip(*sub, strict=True)), len(sub), [
+                        f"{close}, \"triggers\": [{sides[k][2:]}]}}\n" for k in picked]))
+                self.count += len(picked)
+                return
+            self.out.write(self._text(cols, n, [
+                f"{close}, \"triggers\": [{x[2:]}]}}\n" if x else end for x in sides]))
+            self.count += n
             return
         light = self.m.side_outputs
         if self.only_fired:
@@ -257,39 +337,20 @@ class _Writer:
             for k in self._firing(rows, None):
                 extra = light(rows[k])
                 if extra:
-                    picked.append((rows[k], extra))
+                    picked.append((rows[k], f"{close}, {json.dumps(extra)[1:-1]}}}\n"))
             if picked:
-                lines, _ = self._lines([r for r, _ in picked])
-                self.out.write("".join(f"{ln}, {json.dumps(x)[1:-1]}}}\n"
-                                       for ln, (_, x) in zip(lines, picked, strict=True)))
+                sub = [r for r, _ in picked]
+                self.out.write(self._text(list(zip(*sub, strict=True)), len(sub),
+                                          [x for _, x in picked]))
             self.count += len(picked)
             return
-        lines, cols = self._lines(rows)
+        sides = [end] * n
         for k in self._firing(rows, cols):
             extra = light(rows[k])
             if extra:
-                lines[k] += ", " + json.dumps(extra)[1:-1]
-        self.out.write("}\n".join(lines) + "}\n")
-        self.count += len(rows)
-
-    def _rows_text(self, rows: list[tuple]) -> None:
-        """`rows` with the trigger text built from precomputed pieces (same bytes)."""
-        texts = self.side_text
-        if self.only_fired:
-            sel = [rows[k] for k in self._firing(rows, None)]
-            picked = [(r, x) for r, x in zip(sel, texts(sel), strict=True) if x]
-            if picked:
-                lines, _ = self._lines([r for r, _ in picked])
-                self.out.write("".join(f"{ln}{x}}}\n"
-                                       for ln, (_, x) in zip(lines, picked, strict=True)))
-            self.count += len(picked)
-            return
-        lines, cols = self._lines(rows)
-        idx = self._firing(rows, cols)
-        for k, x in zip(idx, texts([rows[k] for k in idx]), strict=True):
-            lines[k] += x
-        self.out.write("}\n".join(lines) + "}\n")
-        self.count += len(rows)
+                sides[k] = f"{close}, {json.dumps(extra)[1:-1]}}}\n"
+        self.out.write(self._text(cols, n, sides))
+        self.count += n
 
 
 def _value_text(v, double: bool) -> str:
@@ -308,6 +369,7 @@ def _value_text(v, double: bool) -> str:
 
 _FLOAT, _INT = {float}, {int}
 _INF = float("inf")
+_SMALL, _BIG = 1e-4, 1e16
 
 
 def _value_texts(col: list, double: bool) -> list[str]:
@@ -320,9 +382,11 @@ def _value_texts(col: list, double: bool) -> list[str]:
         import orjson
 
         texts = orjson.dumps(col).decode()[1:-1].split(",")  # nan, inf: null, as wanted
-        for k, v in enumerate(col):
-            if (-1e-4 < v < 1e-4 and v != 0) or 1e16 <= v < _INF or -_INF < v <= -1e16:
-                texts[k] = repr(v)
+        mags = list(map(abs, col))  # candidates found in C: |v| < 1e-4, |v| >= 1e16
+        for k in chain(compress(range(len(col)), map(_SMALL.__gt__, mags)),
+                       compress(range(len(col)), map(_BIG.__le__, mags))):
+            if mags[k] != 0 and mags[k] != _INF:
+                texts[k] = repr(col[k])
         return texts
     if not double and kinds == _INT:
         return list(map(repr, col))
@@ -334,21 +398,26 @@ def _json_str_body(text: str) -> str:
     return json.dumps(text)[1:-1]
 
 
-def _shown_texts(col: list, j, fmt: str) -> list[str]:
+def _shown_texts(col: list, j, fmt: str, is_int: bool = False) -> list[str]:
     """`_show(j(v), fmt)` of every value of a column, escaped for a JSON string: floats with a
-    format spec through one `format` each, everything else value by value."""
+    format spec through one `format` each, an Int stream's ints without one through `str`,
+    everything else value by value."""
     from .runtime import _show
 
     texts = None
-    if fmt and set(map(type, col)) == _FLOAT:
+    kinds = set(map(type, col))
+    if fmt and kinds == _FLOAT:
         try:
-            texts = [format(v, fmt) for v in col]
+            texts = list(map(format, col, repeat(fmt)))
         except (ValueError, TypeError):
             texts = None
         else:  # nan and the infinities are null after to_json
-            for k, v in enumerate(col):
-                if v - v != 0:
-                    texts[k] = "null"
+            if not all(map(math.isfinite, col)):
+                for k, v in enumerate(col):
+                    if v - v != 0:
+                        texts[k] = "null"
+    elif is_int and not fmt and kinds == _INT:  # _show of an int without a spec: str
+        texts = list(map(str, col))
     if texts is None:
         texts = [_show(j(v), fmt) for v in col]
     plain = "".join(texts)
@@ -358,9 +427,11 @@ def _shown_texts(col: list, j, fmt: str) -> list[str]:
 
 
 def _side_text(monitor):
-    """Rows -> their side-output texts (`, "triggers": [...]`, or "" when nothing fired),
-    column-wise from text precomputed per trigger: no dict and no json.dumps per firing (a
-    message is still formatted by the runtime, row by row). None when actuations, logs or
+    """Rows (and their columns) -> their side-output texts: per row the text of each trigger
+    that fired, each after ", " (the caller writes `"triggers": [` + text[2:] + `]`), or ""
+    when nothing fired; column-wise from text precomputed per trigger: no dict and no
+    json.dumps per firing (a message with `with` fields is still formatted by the runtime,
+    row by row). None when actuations, logs or
     record/list trigger fields need the generic path (`Monitor.side_outputs` + json.dumps)."""
     if monitor._act_slots or monitor._log_slots:
         return None
@@ -376,39 +447,46 @@ def _side_text(monitor):
             kinds.append((k + 2, ty == "Double"))
         head = '{"name": ' + json.dumps(name) + ', "with": '
         # one %-template per trigger: head, {"f": %s, ...}} (a '%' in a name doubled)
-        tmpl = (head.replace("%", "%%") + "{" + ", ".join(
+        tmpl = (", " + head.replace("%", "%%") + "{" + ", ".join(
             json.dumps(f).replace("%", "%%") + ": %s" for f, _k, _j in with_.fields) + "}}")
         if with_.message and not with_.fields:  # a message alone: column-wise, {"message": %s}
-            tmpl = head.replace("%", "%%") + '{"message": "' + "".join(
+            tmpl = ", " + head.replace("%", "%%") + '{"message": "' + "".join(
                 _json_str_body(part).replace("%", "%%") if isinstance(part, str) else "%s"
                 for part in with_.message) + '"}}'
-            shown = [(with_.shown[part[0]][0] + 2, with_.shown[part[0]][1], part[1])
+            sids = dict(tp.fields)
+            shown = [(with_.shown[part[0]][0] + 2, with_.shown[part[0]][1], part[1],
+                      plan.streams[sids[part[0]]].ty.name == "Int")
                      for part in with_.message if not isinstance(part, str)]
             trigs.append((i + 2, head, None, tmpl, shown))
             continue
         trigs.append((i + 2, head, kinds, tmpl, with_ if with_.message else None))
     dumps = json.dumps
 
-    def texts(rows: list[tuple]) -> list[str]:
-        parts: list[list[str]] = [[] for _ in rows]
+    def texts(rows: list[tuple], cols: list[tuple]) -> list[str]:
+        n = len(rows)
+        fired = []
         for i, head, kinds, tmpl, message in trigs:
-            hit = [k for k, r in enumerate(rows) if r[i] is True]
+            hit = list(compress(range(n), map(is_, cols[i], repeat(True))))
             if not hit:
                 continue
             if kinds is None:  # a message alone
-                cols = [_shown_texts([rows[k][c] for k in hit], j, fmt) for c, j, fmt in message]
-                got = ([tmpl % vs for vs in zip(*cols, strict=True)] if cols
+                got = [_shown_texts(list(map(cols[c].__getitem__, hit)), j, fmt, is_int)
+                       for c, j, fmt, is_int in message]
+                got = (list(map(tmpl.__mod__, zip(*got, strict=True))) if got
                        else [tmpl % ()] * len(hit))
             elif message is not None:
-                got = [f"{head}{dumps(message(rows[k][2:-1]))}}}" for k in hit]
+                got = [f", {head}{dumps(message(rows[k][2:-1]))}}}" for k in hit]
             elif kinds:
-                cols = [_value_texts([rows[k][c] for k in hit], d) for c, d in kinds]
-                got = [tmpl % vs for vs in zip(*cols, strict=True)]
+                got = [_value_texts(list(map(cols[c].__getitem__, hit)), d) for c, d in kinds]
+                got = list(map(tmpl.__mod__, zip(*got, strict=True)))
             else:
-                got = [head + "null}"] * len(hit)
-            for k, x in zip(hit, got, strict=True):
-                parts[k].append(x)
-        return [', "triggers": [' + ", ".join(p) + "]" if p else "" for p in parts]
+                got = [", " + head + "null}"] * len(hit)
+            col = [""] * n
+            _scatter(col, hit, got)
+            fired.append(col)
+        if not fired:
+            return [""] * n
+        return fired[0] if len(fired) == 1 else list(map("".join, zip(*fired, strict=True)))
     return texts
 
 
