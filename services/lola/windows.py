@@ -22,14 +22,30 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from functools import partial
+from operator import is_not, itemgetter
 from typing import Any
 
 AGGREGATES = ("count", "sum", "avg", "min", "max", "integral", "last", "all", "any")
 ALIASES = {"historically": "all", "once": "any"}
 
 
+_NOT_NONE = partial(is_not, None)
+_FIRST, _SECOND = itemgetter(0), itemgetter(1)
+_last_ns = [None, 0]  # the last (t, ns) of fast_ns: a tick's windows all read the same time
+
+
 def fast_ns(t: float) -> int:
     """Seconds -> integer ns through the shortest decimal (see runtime.time_ns), fast path."""
+    last = _last_ns
+    if t is last[0]:
+        return last[1]
+    ns = _fast_ns(t)
+    last[0], last[1] = t, ns
+    return ns
+
+
+def _fast_ns(t: float) -> int:
     r = repr(t)
     if "e" not in r and "n" not in r:
         neg = r[0] == "-"
@@ -156,15 +172,17 @@ class TimeWindow:
 
     def _combine(self) -> Any:
         n, b, agg = self.n, self.buckets, self.agg
-        parts = [b[j % n] for j in range(self.cur - n + 1, self.cur + 1 - self.skip)]
-        parts = [p for p in parts if p is not None]
+        # buckets cur-n+1 .. cur-skip, oldest first: one or two slices of the ring
+        lo, size = (self.cur + 1) % n, n - self.skip
+        ring = b[lo:lo + size] if lo + size <= n else b[lo:] + b[:lo + size - n]
+        parts = list(filter(_NOT_NONE, ring))
         if agg == "count":
             return sum(parts)
         if agg == "sum":
-            return sum((p[0] for p in parts), self.zero)
+            return sum(map(_FIRST, parts), self.zero)
         if agg == "avg":
-            c = sum(p[1] for p in parts)
-            return sum(p[0] for p in parts) / c if c else None
+            c = sum(map(_SECOND, parts))
+            return sum(map(_FIRST, parts)) / c if c else None
         if agg == "min":
             return min(parts) if parts else None
         if agg == "max":
