@@ -163,12 +163,13 @@ def test_renamed_parameters_of_a_defaults_file_reach_their_current_names(tmp_pat
 @pytest.mark.slow
 def test_the_parity_tool_against_the_recorded_figures(mesh, tmp_path):
     """`python -m benchmarks.sitl_parity.run --recorded`: argus sim behind a real bridge. At
-    speedup 10 the arming timeline rows carry the bridge's wall-clock arming retry (1 s of wall
-    time is 10 s of simulation), so only the flight rows are held here; the timeline is held at
+    speedup 20 (the tool's own advice for --recorded; half the suite time of 10) the arming
+    timeline rows carry the bridge's wall-clock arming retry (1 s of wall time is 20 s of
+    simulation), so only the flight rows and the stream rates are held here; the timeline is held at
     the tool's default speedup 5 (services/sim/README.md)."""
     out = tmp_path / "figures.json"
     proc = run([sys.executable, "-m", "benchmarks.sitl_parity.run", "--recorded", "--model", "plane",
-                "--speedup", "10", "--json", str(out)], env=mesh, timeout=900)
+                "--speedup", "20", "--json", str(out)], env=mesh, timeout=900)
     assert out.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
     figures = json.loads(out.read_text())["plane"]
     assert "| loiter_radius_m | 96.76 |" in proc.stdout
