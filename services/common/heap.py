@@ -6,6 +6,14 @@ freed memory in its arenas (one per thread that allocated, Zenoh's Rust threads 
 and returns only the top of each. `malloc_trim(0)` releases every arena's free pages
 (madvise); it moves nothing and frees nothing in use, so it is safe at any time, and ctypes
 drops the GIL around the call. Not glibc (musl, macOS): a no-op.
+
+The trim alone did not hold the soak under 5 MB (session 7, memtrace: Python's blocks and
+glibc's bytes in use flat, RSS growing with glibc's *free* bytes in the thread arenas, pieces
+smaller than a page that `malloc_trim` cannot give back). Each thread that allocates gets its
+own arena (up to 8 per core), so Zenoh's runtime threads and the worker's own each fragment
+one: `limit_arenas` caps them (mallopt M_ARENA_MAX; `ARGUS_MALLOC_ARENAS`, default 2, 0 =
+glibc's default; a `MALLOC_ARENA_MAX` in the environment wins, glibc read it already). Called
+before the process starts its threads (the worker's `cmd_monitor`, before its Zenoh session).
 """
 
 from __future__ import annotations
@@ -31,6 +39,23 @@ def _malloc_trim() -> Callable[[int], int] | None:
 
 
 _TRIM = _malloc_trim()
+_M_ARENA_MAX = -8  # glibc's malloc.h
+ARENAS = int(os.environ.get("ARGUS_MALLOC_ARENAS", "2"))
+
+
+def limit_arenas(n: int = ARENAS) -> bool | None:
+    """Cap glibc's arenas at `n` for the threads started from now on: True when set, False
+    when left as it is (n <= 0, or MALLOC_ARENA_MAX given), None without glibc."""
+    if n <= 0 or os.environ.get("MALLOC_ARENA_MAX"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return None
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    return bool(mallopt(_M_ARENA_MAX, n))
 
 
 def trim() -> bool | None:

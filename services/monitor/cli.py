@@ -66,7 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
-    from services.common import signing
+    from services.common import heap, signing
+
+    heap.limit_arenas()  # before any thread allocates: fewer arenas to fragment (heap.py)
     from services.common.log import setup
 
     from . import memtrace
