@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 import subprocess
 import sys
 import tempfile
@@ -62,6 +63,15 @@ def start_workers(env: dict[str, str], n: int, root: Path, log_dir: Path | None 
 
 def rss_mb(procs: dict[str, subprocess.Popen]) -> dict[str, float]:
     return {wid: psutil.Process(p.pid).memory_info().rss / 2**20 for wid, p in procs.items()}
+
+
+def cpu_s(procs: dict[str, subprocess.Popen]) -> dict[str, float]:
+    """User + system CPU seconds of each worker so far (what a change costs, on a shared host)."""
+    out = {}
+    for wid, p in procs.items():
+        t = psutil.Process(p.pid).cpu_times()
+        out[wid] = t.user + t.system
+    return out
 
 
 def main() -> None:
@@ -161,6 +171,7 @@ def main() -> None:
             time.sleep(2.0)
         time.sleep(1.0)
         rss_end = rss_mb(procs)
+        cpu_end = cpu_s(procs)
         statuses = client.workers_status(session, timeout=3.0)
         print(f"sent {sent} samples in {time.monotonic() - t0:.0f} s ({late} sent >100 ms late)")
         lost_counted = dropped = reordered = uncounted = 0
@@ -180,7 +191,7 @@ def main() -> None:
             print(f"  {wid}: {len(specs)} specs, lost_inputs={c.get('lost_inputs', 0)} dropped={c.get('dropped', 0)} "
                   f"reordered={c.get('reordered_inputs', 0)} input_errors={c.get('input_errors', 0)} "
                   f"errors={c['errors']} rss {rss_start.get(wid, 0):.1f} -> {rss_end.get(wid, 0):.1f} MB "
-                  f"({growth:+.2f} MB)")
+                  f"({growth:+.2f} MB), cpu {cpu_end.get(wid, 0):.1f} s")
         # a worker that does not answer, or a spec no worker reports, stepped nothing we can
         # see: all of its inputs count as lost uncounted (a run whose router wedged after 20 s
         # once printed no worker line at all and PASS)
@@ -197,7 +208,7 @@ def main() -> None:
         print(f"inputs lost (counted) = {lost_counted + dropped} (lost in transit {lost_counted}, dropped at a full inbox {dropped})")
         print(f"inputs lost (uncounted) = {uncounted}")
         print(f"outputs not received here = {out_missing}, output seq gaps = {gaps}, reordered = {reordered}")
-        print(f"max worker RSS growth = {max_growth:+.2f} MB")
+        print(f"max worker RSS growth = {max_growth:+.2f} MB; host load average {os.getloadavg()[0]:.1f} at the end")
         ok = not silent and uncounted == 0 and max_growth < 5.0 and (args.congestion != "block" or lost_counted + dropped == 0)
         print(f"verdict: {'PASS' if ok else 'FAIL'} (targets: counted loss 0 with block, uncounted 0, RSS growth < 5 MB)")
         sub.undeclare()
