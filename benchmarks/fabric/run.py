@@ -135,6 +135,7 @@ def sustained(specs: int, seconds: float, hz: float = HZ) -> None:
             names = [f"sus{i}" for i in range(specs)]
             fab.load(names)
             n = int(seconds * hz)
+            done0 = fab.status()["counters"].get("instants", 0)
             cpu0 = fab.cpu()
             sent = pace(hz, n, fab)
             end = time.perf_counter()
@@ -146,13 +147,14 @@ def sustained(specs: int, seconds: float, hz: float = HZ) -> None:
             lat = [recv - sent[round(t * hz)] for s in names for recv, t, *_ in fab.received.get(s, [])]
             full = fab.status()
             st = full["counters"]
+            done = max(1, st.get("instants", 0) - done0)  # stepped by the worker (CPU is per these)
             inside = (full["info"].get("dispatch_ms") or {}).get("v1") or {}
             print(f"sustained {specs} specs @ {hz:.0f} Hz for {seconds:.0f} s: outputs {got}/{n * specs}, "
                   f"drained {lag * 1e3:.0f} ms after the last sample, latency {summarize(lat)}, "
                   f"dropped {st['dropped']}; inside the worker (all {specs} specs of a sample): "
                   f"p50 {inside.get('p50', 0):.3f} ms p99 {inside.get('p99', 0):.3f} ms max {inside.get('max', 0):.3f} ms; "
                   f"sender stalls > 2 ms: {stalls(sent, 1.0 / hz)}; worker CPU {cpu:.2f} s = "
-                  f"{cpu * 1e6 / (n * specs):.0f} us per spec-instant ({cpu / seconds * 100:.0f} % of a core); "
+                  f"{cpu * 1e6 / done:.0f} us per spec-instant stepped ({done}); "
                   f"shed {st.get('shed', 0)}; {load()}", flush=True)
         finally:
             fab.close()

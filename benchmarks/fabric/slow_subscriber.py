@@ -133,6 +133,8 @@ def one_round(env: dict[str, str], label: str, slow: str | None, seconds: float,
     time.sleep(2.0)  # let what is in flight arrive
     got = finish(fast)
     slow_got = len(finish(slower)) if slower else 0
+    if outbox is not None:  # what the sender had handed to Zenoh when the slow one stopped
+        shed += f"; SLOW put by the sender {slow_pub.sent}, still queued {slow_pub.queued}"
     lat = [(b - a) / 1e6 for a, b in got]
     line = (f"{label:<34} FAST {len(got):>6}/{n} received"
             + (f", latency ms p50 {summarize(lat).p50:.2f} p99 {summarize(lat).p99:.2f} "
