@@ -488,15 +488,16 @@ class Monitor:
         if k_end - self._k > self.MAX_TICKS_PER_ARRIVAL:
             raise InputError(f"source time {time!r} is {k_end - self._k} ticks after the last "
                              f"tick (more than {self.MAX_TICKS_PER_ARRIVAL}); sample skipped")
-        times, cols = [], [[] for _ in self._pending]
-        for k in range(self._k, max(k_end, self._k)):
-            times.append(self._tick_time(k))
-            for j, v in enumerate(self._pending):
-                cols[j].append(v)
-                if self._events[j]:
-                    self._pending[j] = None
-        self._k = max(k_end, self._k)
-        if times:  # the ticks before this arrival, then the arrival
+        if k_end > self._k:  # ticks due (most arrivals of a fast input have none)
+            times, cols = [], [[] for _ in self._pending]
+            for k in range(self._k, k_end):
+                times.append(self._tick_time(k))
+                for j, v in enumerate(self._pending):
+                    cols[j].append(v)
+                    if self._events[j]:
+                        self._pending[j] = None
+            self._k = k_end
+            # the ticks before this arrival, then the arrival
             self._n_in += len(times)
             rows = self._run(times, cols, len(times))
         if vals is not None:

@@ -160,14 +160,17 @@ class TimeWindow:
         return self._combine()
 
     def value(self, t: float) -> Any:
-        self._advance(fast_ns(t))
+        ns = fast_ns(t)
+        if ns > self.limit:  # _advance's own first test, without the call
+            self._advance(ns)
         return self._combine()
 
     def feed_ns(self, ns: int, v: Any) -> None:
         """Record an arrival at ns (windows over an input of a periodic spec see every
         arrival, not only the tick samples)."""
         if v is not None:
-            self._advance(ns)
+            if ns > self.limit:
+                self._advance(ns)
             self.put(ns, v)
 
     def _combine(self) -> Any:
