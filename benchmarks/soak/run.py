@@ -190,7 +190,7 @@ def main() -> None:
                 print(f"    {wid} error: {e[:200]}")
             print(f"  {wid}: {len(specs)} specs, lost_inputs={c.get('lost_inputs', 0)} dropped={c.get('dropped', 0)} "
                   f"reordered={c.get('reordered_inputs', 0)} input_errors={c.get('input_errors', 0)} "
-                  f"errors={c['errors']} rss {rss_start.get(wid, 0):.1f} -> {rss_end.get(wid, 0):.1f} MB "
+                  f"errors={c['errors']} shed={c.get('shed', 0)} rss {rss_start.get(wid, 0):.1f} -> {rss_end.get(wid, 0):.1f} MB "
                   f"({growth:+.2f} MB), cpu {cpu_end.get(wid, 0):.1f} s")
         # a worker that does not answer, or a spec no worker reports, stepped nothing we can
         # see: all of its inputs count as lost uncounted (a run whose router wedged after 20 s
