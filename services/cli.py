@@ -136,8 +136,22 @@ def whole_lines() -> None:
             stream.reconfigure(write_through=False, line_buffering=True)
 
 
+def take_back_sigint() -> None:
+    """SIGINT is how `argus up`, an operator's Ctrl-C and the tests stop a command gracefully
+    (its summary printed, its session closed). A shell starts a background job (`nohup argus up
+    &`, a CI runner's script) with SIGINT ignored, and Python then never raises
+    KeyboardInterrupt: `argus watch` ran on until killed, its summary lost. So this process's
+    own command takes SIGINT back (commands with their own handlers install them later)."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     whole_lines()
+    if argv is None:
+        take_back_sigint()
     own_process = argv is None  # this process's own command line, not a caller's list
     argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
     if argv[:1] == ["replay"] and "--native" in argv:
