@@ -23,22 +23,25 @@ import ctypes.util
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
 TRIM_EVERY_S = float(os.environ.get("ARGUS_HEAP_TRIM_S", "30"))  # 0 turns it off
 
 
-def _malloc_trim() -> Callable[[int], int] | None:
+def glibc_function(name: str, argtypes: list[Any], restype: Any) -> Callable[..., Any] | None:
+    """The C library's `name` with its signature set, None when this libc has none (musl,
+    macOS, a glibc too old for it): the one lookup behind the trim, the arena cap and
+    memtrace's mallinfo2."""
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        fn = libc.malloc_trim
+        fn = getattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), name)
     except (OSError, AttributeError):
         return None
-    fn.argtypes = [ctypes.c_size_t]
-    fn.restype = ctypes.c_int
+    fn.argtypes = argtypes
+    fn.restype = restype
     return fn
 
 
-_TRIM = _malloc_trim()
+_TRIM = glibc_function("malloc_trim", [ctypes.c_size_t], ctypes.c_int)
 _M_ARENA_MAX = -8  # glibc's malloc.h
 ARENAS = int(os.environ.get("ARGUS_MALLOC_ARENAS", "2"))
 
@@ -48,14 +51,8 @@ def limit_arenas(n: int = ARENAS) -> bool | None:
     when left as it is (n <= 0, or MALLOC_ARENA_MAX given), None without glibc."""
     if n <= 0 or os.environ.get("MALLOC_ARENA_MAX"):
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return None
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
-    mallopt.restype = ctypes.c_int
-    return bool(mallopt(_M_ARENA_MAX, n))
+    mallopt = glibc_function("mallopt", [ctypes.c_int, ctypes.c_int], ctypes.c_int)
+    return None if mallopt is None else bool(mallopt(_M_ARENA_MAX, n))
 
 
 def trim() -> bool | None:

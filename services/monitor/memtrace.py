@@ -20,15 +20,15 @@ loaded host): the sites are for diagnosis, not for a production run.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import logging
 import os
 import sys
 import threading
 import tracemalloc
-from typing import Any
 
 import psutil
+
+from services.common import heap
 
 log = logging.getLogger("argus.monitor.memtrace")
 
@@ -39,17 +39,7 @@ class _Mallinfo2(ctypes.Structure):
                  "fordblks", "keepcost")]
 
 
-def _mallinfo() -> Any:
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        fn = libc.mallinfo2
-    except (OSError, AttributeError):
-        return None
-    fn.restype = _Mallinfo2
-    return fn
-
-
-_MALLINFO = _mallinfo()
+_MALLINFO = heap.glibc_function("mallinfo2", [], _Mallinfo2)
 
 
 def mapping_rss(path: str = "/proc/self/smaps") -> dict[str, float]:
