@@ -184,14 +184,16 @@ def serving(proc: subprocess.Popen, port: int, endpoint: str,
             proc.kill()
 
 
-def wait_until(pred: Callable[[], Any], timeout: float = 30.0, what: str = "condition") -> None:
-    """Poll `pred` every 50 ms until it holds; fail naming `what` after `timeout` s."""
+def wait_until(pred: Callable[[], Any], timeout: float = 30.0, what: str = "condition",
+               diag: Callable[[], str] | None = None, every: float = 0.05) -> None:
+    """Poll `pred` every `every` s until it holds; fail naming `what` after `timeout` s, with
+    `diag()` (what the processes said) below it."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if pred():
             return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(every)
+    raise AssertionError(f"timed out waiting for {what}" + (f"\n{diag()}" if diag is not None else ""))
 
 
 def put_samples(session: Any, samples: list[tuple[str, str, dict]]) -> None:

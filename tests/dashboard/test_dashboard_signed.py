@@ -5,13 +5,14 @@ read is refused at start."""
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
 from services.common import signing
 from services.monitor import client
 from services.secure.material import write_private
-from tests.support import Proc, argus_cmd, free_port, run
+from tests.support import Proc, argus_cmd, free_port, run, wait_until
 
 from .test_dashboard_api import http
 
@@ -45,13 +46,7 @@ def _spec_state(session, name: str) -> tuple[str | None, int | None]:
     return None, None
 
 
-def _until(pred, timeout: float, what: str, diag=lambda: "") -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what}\n{diag()}")
+_until = functools.partial(wait_until, every=0.2)  # each poll asks the workers (tests/support.py)
 
 
 def _load(base: str, source: str) -> dict:

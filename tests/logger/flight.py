@@ -15,6 +15,7 @@ neither, and every later seq was shifted: the "unexplained" replay differences o
 from __future__ import annotations
 
 import collections
+import functools
 import signal
 import time
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from services.common import codec, keys
 from services.common.config import open_session, settings_from_env
 from services.monitor import client
 
-from ..support import REPO, Proc, argus_cmd, free_port, mesh_env, run
+from ..support import REPO, Proc, argus_cmd, free_port, mesh_env, run, wait_until
 from .mavtap import MavTap
 
 VEHICLE = "v1"
@@ -91,13 +92,7 @@ class Observer:
         self.session.close()
 
 
-def _wait(pred, timeout: float, what: str, diag=lambda: "") -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}\n{diag()}")
+_wait = functools.partial(wait_until, every=0.1)  # tests/support.py
 
 
 def _linked(session: zenoh.Session, bridge_id: str) -> tuple[bool, str]:

@@ -16,7 +16,7 @@ from services.common import codec, keys, sequence
 from services.common.config import open_session, settings_from_env
 from services.monitor import client
 
-from ..support import Proc, argus_cmd, run
+from ..support import Proc, argus_cmd, run, wait_until
 
 VEHICLE = "v1"
 
@@ -67,12 +67,7 @@ class Fleet:
         return out
 
     def wait(self, pred: Callable[[], bool], timeout: float = 20.0, what: str = "condition") -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if pred():
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}\n{self.diagnostics()}")
+        wait_until(pred, timeout, what, self.diagnostics)
 
     def diagnostics(self) -> str:
         counts = collections.Counter(k for k, *_ in list(self.samples))  # the zenoh thread appends
