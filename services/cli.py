@@ -150,9 +150,9 @@ def take_back_sigint() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     whole_lines()
-    if argv is None:
-        take_back_sigint()
     own_process = argv is None  # this process's own command line, not a caller's list
+    if own_process:
+        take_back_sigint()
     argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
     if argv[:1] == ["replay"] and "--native" in argv:
         # a replay compiled before runs before argparse and the command modules are imported
